@@ -1,0 +1,28 @@
+# The two commands of the README: `make lab` and `make test`. Both build .venv on first use.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+KERNEL := msr-tutorial
+
+.PHONY: lab test venv clean
+
+venv: $(STAMP)
+
+$(STAMP): environment.txt pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r environment.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (msr-tutorial)"
+	touch $(STAMP)
+
+lab: $(STAMP)
+	RERUN_NOTEBOOK_ASSET=serve-local $(VENV)/bin/jupyter lab --notebook-dir=notebooks 00_start_here.ipynb
+
+# Unit tests, then every notebook top to bottom in quick mode (nbval, lax: only cells marked
+# NBVAL_CHECK_OUTPUT are compared).
+test: $(STAMP)
+	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,18 @@
+"""msr-tutorial: MSR, "magnify saltatory reward", with the DQN family, for teaching and checking.
+
+    import msr_tutorial
+    msr_tutorial.msr_reward(10.0, 1.0, eta=2)          # 14.44: the paper's method, eq. 8–13
+    table = msr_tutorial.train(msr_tutorial.Config(episodes=300, seeds=range(3), msr=True))
+
+Importing the package registers `msr_tutorial/GridMaze-v0` with Gymnasium.
+"""
+
+from . import envs
+from .metrics import average_reward, convergence_episode, hit_rate, summarize
+from .msr import magnify, msr_reward
+from .records import read_records, select, write_records
+from .train import Config, train
+
+__all__ = ["envs", "magnify", "msr_reward", "Config", "train", "read_records", "write_records", "select",
+           "hit_rate", "convergence_episode", "average_reward", "summarize"]
+__version__ = "0.1.0"

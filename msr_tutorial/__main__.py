@@ -1,0 +1,112 @@
+"""Command line: `python -m msr_tutorial train ...` (see `--help`).
+
+Every `Config` field is a flag, with its docstring as the help text. Bad arguments print a
+one-line message and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+
+from .train import PRESETS, Config, field_docs, train
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """'0-9' → 0..9; '0,3,5-7' → 0, 3, 5, 6, 7."""
+    seeds = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.partition("-")
+            seeds.extend(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must look like '0-9' or '0,2,5', got {text!r}") from None
+    return tuple(seeds)
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers separated by commas, got {text!r}") from None
+
+
+def _optional_float(text: str):
+    return None if text.lower() == "none" else float(text)
+
+
+def _json_dict(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"max_steps\": 50}}', got {text!r}")
+    return value
+
+
+_PARSERS = {"seeds": parse_seeds, "eta": _floats, "hidden": _ints, "max_grad_norm": _optional_float,
+            "env_kwargs": _json_dict}
+
+
+def add_config_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per `Config` field; unset flags stay unset so the env's preset applies."""
+    docs = field_docs()
+    defaults = Config()
+    for f in dataclasses.fields(Config):
+        flag = "--" + f.name.replace("_", "-")
+        default = getattr(defaults, f.name)
+        help_text = f"{docs.get(f.name, '')} (default: {default})".replace("%", "%%")
+        if f.type in (bool, "bool"):
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=help_text)
+        else:
+            kind = _PARSERS.get(f.name) or {"int": int, "float": float, "str": str}[str(f.type)]
+            parser.add_argument(flag, dest=f.name, type=kind, default=argparse.SUPPRESS, help=help_text,
+                                metavar=f.name.upper())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m msr_tutorial",
+                                     description="MSR (magnify saltatory reward) with the DQN family.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("train", help="train a batch of agents and write their record table",
+                       description="Train every seed x MSR setting in one lockstep batch. "
+                                   f"Env presets: {sorted(PRESETS)}.")
+    add_config_flags(p)
+    p.add_argument("--out", required=True, help="output folder: config.json, records.csv, checkpoint.pt")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    args = vars(parser.parse_args(argv))
+    command, out, resume, quiet = args.pop("command"), args.pop("out"), args.pop("resume"), args.pop("no_progress")
+    try:
+        config = Config.for_env(args.pop("env", "maze"), **args)
+        if command == "train":
+            table = train(config, out, resume=resume, progress=not quiet,
+                          command="python -m msr_tutorial " + shlex.join(argv))
+    except (ValueError, FileNotFoundError) as e:
+        parser.exit(2, f"{parser.prog}: error: {e}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, f"\ninterrupted; continue with the same command plus --resume\n")
+    print(f"wrote {len(table['agent'])} rows for {len(set(table['agent']))} agents to {out}/records.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

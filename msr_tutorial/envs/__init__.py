@@ -1,0 +1,80 @@
+"""Environments: the paper's maze (and UAV task) as Gymnasium envs plus batched numpy forms.
+
+Registration happens here, once, on `import msr_tutorial`:
+`gymnasium.make("msr_tutorial/GridMaze-v0")`.
+
+Training talks to a *batched env*: N independent envs behind one object with
+`reset(seeds) -> obs [n, obs_dim]`, `step(actions [n]) -> (obs, reward, terminated, truncated,
+info)` with `info["success"]` [n] bool and no autoreset, and `reset_done(mask) -> obs`.
+Our own envs have a vectorized numpy form; any other Gymnasium env (LunarLander) runs as a
+list of envs behind the same interface (`GymBatch`).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["ENV_IDS", "GymBatch", "make_batched"]
+
+gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze")
+
+ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "lunar": "LunarLander-v3"}
+"""Short names the CLI accepts, and the Gymnasium ids they stand for."""
+
+
+class GymBatch:
+    """N Gymnasium envs stepped in a Python loop, with the batched-env interface.
+
+    `info["success"]` is the env's own `info["success"]` where it reports one, else False.
+    """
+
+    def __init__(self, env_id: str, n_envs: int, **kwargs):
+        self.envs = [gym.make(env_id, **kwargs) for _ in range(n_envs)]
+        self.n_envs = n_envs
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        if not isinstance(self.single_action_space, gym.spaces.Discrete):
+            raise ValueError(f"env {env_id!r} must have a Discrete action space for DQN, "
+                             f"it has {self.single_action_space}")
+        if not (isinstance(self.single_observation_space, gym.spaces.Box)
+                and len(self.single_observation_space.shape) == 1):
+            raise ValueError(f"env {env_id!r} must have a flat Box observation space, "
+                             f"it has {self.single_observation_space}")
+        self._obs = None
+
+    def reset(self, seeds=None) -> np.ndarray:
+        seeds = [None] * self.n_envs if seeds is None else list(seeds)
+        self._obs = np.stack([env.reset(seed=s)[0] for env, s in zip(self.envs, seeds)]).astype(np.float32)
+        return self._obs.copy()
+
+    def step(self, actions):
+        out = [env.step(int(a)) for env, a in zip(self.envs, actions)]
+        obs = np.stack([o[0] for o in out]).astype(np.float32)
+        reward = np.array([o[1] for o in out], np.float64)
+        terminated = np.array([o[2] for o in out], bool)
+        truncated = np.array([o[3] for o in out], bool)
+        success = np.array([bool(o[4].get("success", False)) for o in out])
+        self._obs = obs
+        return obs.copy(), reward, terminated, truncated, {"success": success}
+
+    def reset_done(self, mask) -> np.ndarray:
+        for i in np.flatnonzero(mask):
+            self._obs[i] = self.envs[i].reset()[0]
+        return self._obs.copy()
+
+    def __getstate__(self):
+        raise TypeError("GymBatch wraps live Gymnasium envs, which cannot be checkpointed; "
+                        "train it with checkpoint_every=0")
+
+
+def make_batched(env: str, n_envs: int, env_kwargs: dict | None = None):
+    """The batched form of `env` (a short name from `ENV_IDS` or any Gymnasium id) with N copies."""
+    kwargs = dict(env_kwargs or {})
+    if env in ("maze", ENV_IDS["maze"]):
+        from .maze import BatchedGridMaze
+        return BatchedGridMaze(n_envs, **kwargs)
+    env_id = ENV_IDS.get(env, env)
+    if env_id not in gym.registry:
+        raise ValueError(f"env must be one of {sorted(ENV_IDS)} or a registered Gymnasium id, got {env!r}")
+    return GymBatch(env_id, n_envs, **kwargs)

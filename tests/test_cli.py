@@ -1,0 +1,46 @@
+"""`python -m msr_tutorial train`: it runs, writes its outputs, and rejects bad input cleanly."""
+
+import subprocess
+import sys
+
+import pytest
+
+from msr_tutorial import read_records
+from msr_tutorial.__main__ import main, parse_seeds
+
+QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
+
+
+def test_train_writes_table_and_config(tmp_path, capsys):
+    assert main(["train", "--env", "maze", "--algo", "double", "--msr", "--eta", "1,2", "--seeds", "0-1",
+                 "--out", str(tmp_path), *QUICK]) == 0
+    table = read_records(tmp_path / "records.csv")
+    assert sorted(set(table["agent"])) == ["double_msr1_s0", "double_msr1_s1", "double_msr2_s0", "double_msr2_s1"]
+    assert len(table["agent"]) == 4 * 5
+    assert "python -m msr_tutorial train" in (tmp_path / "config.json").read_text()
+    assert "wrote 20 rows" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--algo", "ppo"], "algo must be one of"),
+    (["--env", "nope"], "env must be one of"),
+    (["--episodes", "0"], "episodes must be an integer > 0"),
+    (["--eta", "-1", "--msr"], "eta must be finite and > 0"),
+    (["--seeds", "a-b"], "seeds must look like"),
+])
+def test_bad_arguments_exit_2_without_traceback(tmp_path, args, message):
+    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--out", str(tmp_path / "o"), *QUICK, *args],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_unwritable_out_exits_2(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--out", str(tmp_path / "f" / "x"), *QUICK])
+    assert e.value.code == 2 and "not writable" in capsys.readouterr().err
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-3") == (0, 1, 2, 3) and parse_seeds("1,4-5") == (1, 4, 5)

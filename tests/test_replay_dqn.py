@@ -1,0 +1,131 @@
+"""Replay (raw and stored reward, MSR at store time) and the batched DQN family."""
+
+import numpy as np
+import pytest
+import torch
+
+from msr_tutorial.dqn import DQN, linear_epsilon, td_target
+from msr_tutorial.msr import MSRTransform, msr_reward
+from msr_tutorial.networks import QNetwork
+from msr_tutorial.replay import ReplayBuffer
+from msr_tutorial.rng import AgentRandom
+
+
+def make_buffer(capacity=4, enabled=(True, False)):
+    return ReplayBuffer(len(enabled), capacity, obs_dim=2, msr=MSRTransform(list(enabled), 2.0))
+
+
+def add(buf, t, reward, done=(False, False)):
+    obs = np.full((2, 2), t, np.float32)
+    return buf.add(obs, np.array([t % 4, t % 4]), np.asarray(reward, float), obs + 1, np.array(done), np.array(done))
+
+
+def test_replay_stores_raw_and_msr_reward_side_by_side():
+    buf = make_buffer()
+    add(buf, 0, [1.0, 1.0])
+    stored, modified = add(buf, 1, [10.0, 10.0], done=(True, True))
+    assert modified.tolist() == [True, False]
+    assert buf.raw_reward[:, 1].tolist() == [10.0, 10.0]
+    assert buf.reward[0, 1] == pytest.approx(msr_reward(10.0, 1.0, 2.0), rel=1e-6) and buf.reward[1, 1] == 10.0
+    stored, modified = add(buf, 2, [100.0, 100.0])  # first step of a new episode: r_prev was reset
+    assert not modified.any() and buf.reward[0, 2] == 100.0
+
+
+def test_replay_ring_wraps_and_samples_per_agent():
+    buf = make_buffer(capacity=3)
+    for t in range(5):
+        add(buf, t, [0.1 * t, -0.1 * t])
+    assert buf.size == 3 and buf.pos == 2
+    assert sorted(buf.obs[0, :, 0].tolist()) == [2.0, 3.0, 4.0]
+    obs, action, reward, next_obs, term = buf.sample(np.array([[0, 1], [2, 2]]))
+    assert obs.shape == (2, 2, 2) and action.shape == reward.shape == term.shape == (2, 2)
+    assert obs[1, 0, 0] == buf.obs[1, 2, 0] and np.all(next_obs == obs + 1)
+
+
+def test_replay_rejects_bad_capacity():
+    with pytest.raises(ValueError, match="capacity"):
+        make_buffer(capacity=0)
+
+
+def test_td_targets_dqn_and_double():
+    r = torch.tensor([[1.0, 1.0]])
+    term = torch.tensor([[0.0, 1.0]])
+    q_target = torch.tensor([[[1.0, 5.0], [1.0, 5.0]]])
+    q_online = torch.tensor([[[3.0, 0.0], [3.0, 0.0]]])
+    assert td_target(r, term, q_target, 0.5).tolist() == [[3.5, 1.0]]  # eq. 4: max of target net
+    assert td_target(r, term, q_target, 0.5, q_online).tolist() == [[1.5, 1.0]]  # eq. 5: online picks a=0
+
+
+def test_dueling_head_subtracts_mean_advantage():
+    net = QNetwork([np.random.default_rng(0)], 2, 4, hidden=(8,), dueling=True)
+    obs = torch.randn(1, 5, 2)
+    h = torch.relu(net.trunk[0](obs))
+    assert torch.allclose(net(obs).mean(-1, keepdim=True), net.value(h), atol=1e-6)
+
+
+def test_epsilon_schedule():
+    assert linear_epsilon(0, 1.0, 0.05, 100) == 1.0
+    assert linear_epsilon(50, 1.0, 0.05, 100) == pytest.approx(0.525)
+    assert linear_epsilon(10_000, 1.0, 0.05, 100) == 0.05
+
+
+def batch(n, b=8, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.random((n, b, 2), dtype=np.float32), rng.integers(0, 4, (n, b)),
+            rng.random((n, b), dtype=np.float32), rng.random((n, b, 2), dtype=np.float32),
+            (rng.random((n, b)) < 0.2).astype(np.float32))
+
+
+@pytest.mark.parametrize("algo", ["dqn", "double", "dueling"])
+def test_agents_in_a_batch_are_independent(algo):
+    """Agent 0's update does not depend on agent 1's data, and equals the same agent trained alone."""
+    data = batch(2)
+    other = [a.copy() for a in data]
+    other[2][1] += 100.0  # change agent 1's rewards only
+    runs = []
+    for d in (data, other):
+        dqn = DQN(algo, [0, 1], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
+        dqn.update(*d)
+        runs.append([p.detach()[0].clone() for p in dqn.params])
+    alone = DQN(algo, [0], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
+    alone.update(*[a[:1] for a in data])
+    for p0, p1, pa in zip(*runs, [p.detach()[0] for p in alone.params]):
+        assert torch.equal(p0, p1)
+        assert torch.allclose(p0, pa, atol=1e-6)
+
+
+def test_agent_weights_come_from_its_seed():
+    a, b = DQN("dqn", [3, 4], 2, 4), DQN("dqn", [4], 2, 4)
+    assert torch.equal(a.params[0][1], b.params[0][0]) and not torch.equal(a.params[0][0], a.params[0][1])
+
+
+def test_grad_clipping_is_per_agent():
+    dqn = DQN("dqn", [0, 1], 2, 4, hidden=(16,), max_grad_norm=0.01)
+    dqn.update(*batch(2))
+    norms = torch.stack([p.grad.pow(2).flatten(1).sum(1) for p in dqn.params]).sum(0).sqrt()
+    assert torch.all(norms <= 0.01 + 1e-6)
+
+
+def test_update_moves_toward_target_and_sync_copies():
+    dqn = DQN("dqn", [0], 2, 4, hidden=(16,), lr=1e-2)
+    data = batch(1)
+    losses = [float(dqn.update(*data)[0]) for _ in range(50)]
+    assert losses[-1] < losses[0]
+    dqn.sync_target()
+    obs = torch.from_numpy(data[0])
+    assert torch.equal(dqn.q_network(obs), dqn.target_network(obs))
+
+
+def test_bad_algo_and_loss():
+    with pytest.raises(ValueError, match="algo must be one of"):
+        DQN("ppo", [0], 2, 4)
+    with pytest.raises(ValueError, match="loss must be"):
+        DQN("dqn", [0], 2, 4, loss="l1")
+
+
+def test_agent_random_streams_depend_only_on_seed():
+    a, b = AgentRandom([5, 7]), AgentRandom([7])
+    np.testing.assert_array_equal(a.uniform(12, AgentRandom.SAMPLE, 32)[1], b.uniform(12, AgentRandom.SAMPLE, 32)[0])
+    u = AgentRandom([0]).uniform(0, AgentRandom.EXPLORE, 20_000)
+    assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.01
+    assert not np.array_equal(a.uniform(1, 0, 4), a.uniform(2, 0, 4))

@@ -1,0 +1,107 @@
+"""The lockstep trainer: record table, determinism, resume, raw-reward metrics, errors, learning."""
+
+import json
+
+import numpy as np
+import pytest
+
+from msr_tutorial import Config, read_records, select, train
+from msr_tutorial.metrics import convergence_episode, hit_rate
+from msr_tutorial.records import COLUMNS
+
+QUICK = dict(episodes=30, learning_starts=100, buffer_size=2000, eps_decay_steps=500, hidden=(16,))
+
+
+def assert_tables_equal(a, b):
+    assert list(a) == list(b) == list(COLUMNS)
+    for col in COLUMNS:
+        np.testing.assert_array_equal(a[col], b[col], err_msg=col)
+
+
+@pytest.fixture(scope="module")
+def table():
+    return train(Config(seeds=(0, 1), msr=True, baseline=True, **QUICK), progress=False)
+
+
+def test_table_has_a_row_per_agent_per_episode(table):
+    agents = ["dqn_s0", "dqn_s1", "dqn_msr2_s0", "dqn_msr2_s1"]
+    assert list(dict.fromkeys(table["agent"])) == agents
+    for a in agents:
+        rows = select(table, agent=a)
+        assert rows["episode"].tolist() == list(range(1, 31))
+        np.testing.assert_allclose(rows["avg_raw_reward"], rows["raw_return"] / rows["steps"])
+        np.testing.assert_allclose(rows["hit_rate"], hit_rate(rows["success"]))
+    assert not table["msr"][:60].any() and table["msr"][60:].all()
+    assert np.isnan(table["eta"][:60]).all() and (table["eta"][60:] == 2.0).all()
+
+
+def test_msr_changes_stored_not_raw_rewards(table):
+    """Seeds share their random numbers, so before learning starts an agent with MSR and one
+    without take the same actions: their raw returns agree while MSR modified transitions."""
+    base, msr = select(table, agent="dqn_s0"), select(table, agent="dqn_msr2_s0")
+    early = base["global_step"] < 100
+    assert early.sum() >= 3
+    np.testing.assert_array_equal(base["raw_return"][early], msr["raw_return"][early])
+    assert base["msr_modified"].sum() == 0 and msr["msr_modified"].sum() > 0
+
+
+def test_same_seed_same_table(table):
+    assert_tables_equal(table, train(Config(seeds=(0, 1), msr=True, baseline=True, **QUICK), progress=False))
+
+
+def test_agent_depends_on_its_seed_not_on_its_batch(table):
+    alone = train(Config(seeds=(1,), msr=True, **QUICK), progress=False)
+    assert_tables_equal(alone, select(table, agent="dqn_msr2_s1"))
+
+
+def test_interrupted_run_resumes_to_the_same_table(tmp_path):
+    config = Config(seeds=(0, 1), msr=True, checkpoint_every=100, **QUICK)
+    full = train(config, progress=False)
+    half = full["global_step"].max() // 2
+    assert half > 100
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > half:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    assert (tmp_path / "checkpoint.pt").exists()
+    partial = read_records(tmp_path / "records.csv")
+    assert 0 < len(partial["agent"]) < len(full["agent"])
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(config, tmp_path, progress=False)
+    resumed = train(config, tmp_path, resume=True, progress=False)
+    assert_tables_equal(resumed, full)
+    assert_tables_equal(read_records(tmp_path / "records.csv"), full)
+    assert not (tmp_path / "checkpoint.pt").exists()
+    meta = json.loads((tmp_path / "config.json").read_text())
+    assert meta["complete"] and meta["config"]["seeds"] == [0, 1]
+    with pytest.raises(ValueError, match="another config"):
+        train(Config(seeds=(0, 1), msr=True, checkpoint_every=100, **{**QUICK, "episodes": 31}), tmp_path,
+              resume=True, progress=False)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"env": "nope-v9"}, "env"), ({"algo": "ppo"}, "algo"), ({"episodes": 0}, "episodes"),
+    ({"eta": (0.0,)}, "eta"), ({"eta": (float("nan"),)}, "eta"), ({"gamma": 1.5}, "gamma"),
+    ({"seeds": ()}, "seeds"), ({"lr": -1.0}, "lr"), ({"sigma": 0.0}, "sigma"),
+])
+def test_bad_config_names_the_parameter(kwargs, name):
+    with pytest.raises(ValueError, match=f"^{name} must be"):
+        Config(**kwargs)
+
+
+def test_unwritable_out_dir(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match="not writable"):
+        train(Config(**QUICK), blocker / "sub", progress=False)
+
+
+def test_dqn_learns_the_maze():
+    """DQN reaches an 80 % hit rate on the default maze within its budget, for fixed seeds."""
+    table = train(Config(seeds=(0, 1, 2), episodes=600), progress=False)
+    for agent in dict.fromkeys(table["agent"]):
+        rows = select(table, agent=agent)
+        assert convergence_episode(rows["hit_rate"]) is not None, agent
