@@ -43,21 +43,21 @@ def iqm(values) -> float:
     return float(v[lo:hi].mean()) if v.size else float("nan")
 
 
-def bootstrap_ci(values, stat=np.mean, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):
-    """Percentile bootstrap CI of `stat` over seeds: returns (low, high)."""
+def bootstrap_ci(values, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):
+    """Percentile bootstrap CI of the mean over seeds: returns (low, high); NaNs when empty."""
     v = np.asarray(values, dtype=np.float64)
     if v.size == 0:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    boots = np.array([stat(v[rng.integers(0, v.size, v.size)]) for _ in range(n_boot)])
+    means = v[np.random.default_rng(seed).integers(0, v.size, (n_boot, v.size))].mean(axis=1)
     alpha = (1 - level) / 2
-    return float(np.quantile(boots, alpha)), float(np.quantile(boots, 1 - alpha))
+    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
 
 
 def summarize(values) -> dict:
     """Across-seed summary of a metric; None entries (censored E_c) are counted, not averaged.
 
-    Returns {n, n_censored, mean, iqm, ci_low, ci_high} over the uncensored values.
+    Returns {n, n_censored, mean, iqm, ci_low, ci_high} over the uncensored values, the CI
+    a 95 % percentile bootstrap of the mean.
     """
     vals = [v for v in values if v is not None and np.isfinite(v)]
     low, high = bootstrap_ci(vals)

@@ -1,0 +1,51 @@
+"""Matplotlib figures from the record table: curves over episodes, mean and 95 % CI over seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["group_label", "seed_matrix", "plot_curves"]
+
+
+def group_label(algo: str, msr: bool, eta: float) -> str:
+    """'DQN', 'DQN + MSR (η=2)', 'Double DQN + MSR (η=0.5)', ..."""
+    name = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}.get(algo, algo)
+    return f"{name} + MSR (η={eta:g})" if msr else name
+
+
+def seed_matrix(table: dict, column: str) -> dict[str, np.ndarray]:
+    """{group label: values [n_seeds, n_episodes]} for one column of the table (groups in table order)."""
+    out: dict[str, list] = {}
+    for agent in dict.fromkeys(table["agent"]):
+        m = table["agent"] == agent
+        i = np.flatnonzero(m)[0]
+        label = group_label(str(table["algo"][i]), bool(table["msr"][i]), float(table["eta"][i]))
+        out.setdefault(label, []).append(table[column][m])
+    n = {k: min(len(v) for v in vs) for k, vs in out.items()}
+    return {k: np.stack([v[: n[k]] for v in vs]).astype(float) for k, vs in out.items()}
+
+
+def plot_curves(table: dict, column: str = "hit_rate", ax=None, smooth: int = 1, n_boot: int = 2000,
+                seed: int = 0, ylabel: str | None = None):
+    """Mean over seeds (line) and a 95 % percentile-bootstrap CI of the mean (band), per group.
+
+    `smooth` > 1 first takes each seed's trailing mean over that many episodes.
+    """
+    import matplotlib.pyplot as plt
+
+    ax = ax or plt.subplots(figsize=(7, 4))[1]
+    rng = np.random.default_rng(seed)
+    for label, vals in seed_matrix(table, column).items():
+        if smooth > 1:
+            c = np.cumsum(np.pad(vals, ((0, 0), (1, 0))), axis=1)
+            k = np.arange(1, vals.shape[1] + 1)
+            vals = (c[:, k] - c[:, np.maximum(k - smooth, 0)]) / np.minimum(k, smooth)
+        episodes = np.arange(1, vals.shape[1] + 1)
+        boots = vals[rng.integers(0, len(vals), (n_boot, len(vals)))].mean(axis=1)
+        low, high = np.quantile(boots, [0.025, 0.975], axis=0)
+        line, = ax.plot(episodes, vals.mean(axis=0), label=f"{label} ({len(vals)} seeds)")
+        ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel("episode")
+    ax.set_ylabel((ylabel or column.replace("_", " ")) + (f" (mean of {smooth})" if smooth > 1 else ""))
+    ax.legend()
+    return ax

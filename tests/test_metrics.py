@@ -1,0 +1,36 @@
+"""Paper metrics (§3.1, §4.2) and across-seed summaries."""
+
+import numpy as np
+import pytest
+
+from msr_tutorial.metrics import average_reward, bootstrap_ci, convergence_episode, hit_rate, iqm, summarize
+
+
+def test_hit_rate_counts_the_last_100_episodes_over_100():
+    success = np.zeros(300, bool)
+    success[100:] = True
+    h = hit_rate(success)
+    assert h[0] == 0 and h[149] == 0.5 and h[199] == 1.0
+    assert hit_rate([True])[0] == 0.01  # a window not yet full counts missing episodes as failures
+
+
+def test_convergence_episode_is_first_to_reach_80_percent():
+    success = np.r_[np.zeros(50, bool), np.ones(200, bool)]
+    assert convergence_episode(hit_rate(success)) == 130  # episodes 51..130: 80 of the last 100
+    assert convergence_episode(hit_rate(np.zeros(500, bool))) is None
+
+
+def test_average_reward_window():
+    a = np.arange(1, 5001, dtype=float)
+    assert average_reward(a) == pytest.approx(np.mean(np.arange(4001, 5001)))
+    with pytest.raises(ValueError, match="window"):
+        average_reward(a[:3000])
+
+
+def test_summaries():
+    assert iqm([1, 2, 3, 4, 100, -100, 2.5, 3.5]) == pytest.approx(np.mean([2, 2.5, 3, 3.5]))
+    low, high = bootstrap_ci(np.arange(10.0))
+    assert low < 4.5 < high and high - low < 6
+    s = summarize([300, 400, None, 500])
+    assert s["n"] == 3 and s["n_censored"] == 1 and s["mean"] == 400
+    assert np.isnan(summarize([None])["mean"])
