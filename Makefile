@@ -16,8 +16,10 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (msr-tutorial)"
 	touch $(STAMP)
 
+# --allow-root only where make runs as root (containers, course VMs).
 lab: $(STAMP)
-	RERUN_NOTEBOOK_ASSET=serve-local $(VENV)/bin/jupyter lab --notebook-dir=notebooks 00_start_here.ipynb
+	cd notebooks && RERUN_NOTEBOOK_ASSET=serve-local ../$(VENV)/bin/jupyter lab \
+		$(if $(filter 0,$(shell id -u)),--allow-root) 00_start_here.ipynb
 
 # Unit tests, then every notebook top to bottom in quick mode (nbval, lax: only cells marked
 # NBVAL_CHECK_OUTPUT are compared).

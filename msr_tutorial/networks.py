@@ -58,17 +58,16 @@ class QNetwork(nn.Module):
         sizes = [obs_dim, *hidden]
         self.trunk = nn.ModuleList(BatchedLinear(rngs, i, o) for i, o in zip(sizes[:-1], sizes[1:]))
         self.dueling = dueling
-        if dueling:
-            self.value = BatchedLinear(rngs, sizes[-1], 1)
-            self.advantage = BatchedLinear(rngs, sizes[-1], n_actions)
-        else:
-            self.head = BatchedLinear(rngs, sizes[-1], n_actions)
+        # Dueling: one layer computes [V, A_1..A_n] (a width-1 matmul alone would round
+        # differently with the batch size, and an agent's run should not depend on its batch).
+        self.head = BatchedLinear(rngs, sizes[-1], n_actions + int(dueling))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         h = obs
         for layer in self.trunk:
             h = torch.relu(layer(h))
+        out = self.head(h)
         if not self.dueling:
-            return self.head(h)
-        adv = self.advantage(h)
-        return self.value(h) + adv - adv.mean(dim=-1, keepdim=True)
+            return out
+        value, adv = out[..., :1], out[..., 1:]
+        return value + adv - adv.mean(dim=-1, keepdim=True)

@@ -18,6 +18,7 @@ import inspect
 import io
 import json
 import math
+import numbers
 import os
 import textwrap
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ import numpy as np
 import torch
 
 from .dqn import ALGOS, DQN, linear_epsilon
-from .envs import ENV_IDS, make_batched
+from .envs import CHECKPOINTABLE_ENVS, ENV_IDS, make_batched
 from .msr import MSRTransform
 from .records import COLUMNS, atomic_write_bytes, write_records
 from .replay import ReplayBuffer
@@ -87,13 +88,14 @@ class Config:
     checkpoint_every: int = 20_000
     """write a resumable checkpoint every this many global steps (needs out_dir; 0: never)"""
     threads: int = 1
-    """torch CPU threads during training (1 is fastest for these small networks)"""
+    """torch CPU threads during training, >= 1 (1 is fastest for these small networks)"""
 
     def __post_init__(self):
-        self.seeds = tuple(int(s) for s in self.seeds)
-        self.eta = tuple(float(e) for e in (self.eta if np.iterable(self.eta) else (self.eta,)))
-        self.hidden = tuple(int(h) for h in self.hidden)
-        self.env_kwargs = dict(self.env_kwargs)
+        self.seeds = _tuple_of(self.seeds, "seeds", int)
+        self.eta = _tuple_of(self.eta, "eta", float)
+        self.hidden = _tuple_of(self.hidden, "hidden", int)
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"env_kwargs must be a dict of keyword arguments, got {self.env_kwargs!r}")
         self._validate()
 
     def _validate(self):
@@ -102,25 +104,30 @@ class Config:
                 raise ValueError(f"{name} must be {allowed}, got {getattr(self, name)!r}")
 
         import gymnasium as gym
-        need(self.env in ENV_IDS or self.env in gym.registry, "env",
+        need(isinstance(self.env, str) and (self.env in ENV_IDS or self.env in gym.registry), "env",
              f"one of {sorted(ENV_IDS)} or a registered Gymnasium id")
         need(self.algo in ALGOS, "algo", f"one of {ALGOS}")
+        need(self.loss in ("mse", "huber"), "loss", "'mse' or 'huber'")
+        for name in ("msr", "baseline"):
+            need(isinstance(getattr(self, name), (bool, np.bool_)), name, "True or False")
         need(len(self.seeds) > 0 and len(set(self.seeds)) == len(self.seeds) and min(self.seeds) >= 0,
              "seeds", "a non-empty list of distinct integers >= 0")
         need(len(self.eta) > 0 and all(math.isfinite(e) and e > 0 for e in self.eta), "eta", "finite and > 0")
-        need(len(set(self.eta)) == len(self.eta), "eta", "distinct values")
-        need(math.isfinite(self.sigma) and self.sigma > 0, "sigma", "finite and > 0")
-        for name in ("episodes", "batch_size", "buffer_size", "train_freq", "target_update_interval"):
-            need(getattr(self, name) > 0, name, "an integer > 0")
-        for name in ("learning_starts", "eps_decay_steps", "checkpoint_every", "threads"):
-            need(getattr(self, name) >= 0, name, "an integer >= 0")
-        need(0 <= self.gamma <= 1, "gamma", "in [0, 1]")
-        need(math.isfinite(self.lr) and self.lr > 0, "lr", "finite and > 0")
-        need(0 <= self.eps_start <= 1, "eps_start", "in [0, 1]")
-        need(0 <= self.eps_end <= 1, "eps_end", "in [0, 1]")
+        need(len({agent_name(self.algo, e, 0) for e in self.eta}) == len(self.eta), "eta",
+             "distinct values (as printed with 6 significant digits)")
         need(len(self.hidden) > 0 and min(self.hidden) > 0, "hidden", "one or more widths > 0")
-        need(self.loss in ("mse", "huber"), "loss", "'mse' or 'huber'")
-        need(self.max_grad_norm is None or self.max_grad_norm > 0, "max_grad_norm", "None or > 0")
+        for name, low in (("episodes", 1), ("batch_size", 1), ("buffer_size", 1), ("train_freq", 1),
+                          ("target_update_interval", 1), ("threads", 1), ("learning_starts", 0),
+                          ("eps_decay_steps", 0), ("checkpoint_every", 0)):
+            need(_is_int(getattr(self, name)) and getattr(self, name) >= low, name, f"an integer >= {low}")
+        need(self.batch_size <= min(self.buffer_size, 2**20), "batch_size", "at most buffer_size (and 2**20)")
+        for name, low, high in (("sigma", 0, math.inf), ("lr", 0, math.inf), ("gamma", 0, 1),
+                                ("eps_start", 0, 1), ("eps_end", 0, 1)):
+            v = getattr(self, name)
+            ok = _is_real(v) and math.isfinite(v) and (low < v if name in ("sigma", "lr") else low <= v) and v <= high
+            need(ok, name, f"a finite number > {low}" if high == math.inf else f"a number in [{low}, {high}]")
+        need(self.max_grad_norm is None or (_is_real(self.max_grad_norm) and self.max_grad_norm > 0),
+             "max_grad_norm", "None or a number > 0")
 
     @classmethod
     def for_env(cls, env: str = "maze", **overrides) -> "Config":
@@ -136,8 +143,30 @@ class Config:
 
 PRESETS: dict[str, dict] = {
     "maze": {},
+    # Paper §3.3: batch 32, γ 0.99, lr 1e-4, replay 250000, ε 1 → 0.01. Live Box2D envs cannot be
+    # checkpointed, hence no checkpoints.
+    "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "checkpoint_every": 0},
 }
 """Per-env hyperparameter presets over `Config`'s defaults (the maze's defaults are Config's own)."""
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
+def _tuple_of(value, name: str, kind: type) -> tuple:
+    """A scalar or a sequence of numbers → a tuple of `kind`; anything else → ValueError naming `name`."""
+    values = (value,) if isinstance(value, numbers.Number) else value
+    ok = not isinstance(values, (str, bytes)) and np.iterable(values)
+    values = tuple(values) if ok else ()
+    if not ok or not all(_is_int(v) if kind is int else _is_real(v) for v in values):
+        what = "an integer or a sequence of integers" if kind is int else "a number or a sequence of numbers"
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return tuple(kind(v) for v in values)
 
 
 def agent_name(algo: str, eta: float | None, seed: int) -> str:
@@ -256,8 +285,8 @@ class Trainer:
         order = {s["agent"]: k for k, s in enumerate(self.specs)}
         rows = sorted(self.rows, key=lambda r: (order[r[0]], r[5]))
         cols = list(zip(*rows)) if rows else [[] for _ in COLUMNS]
-        return {name: np.array(col, dtype=None if typ is not str else str)
-                for (name, typ), col in zip(COLUMNS.items(), cols)}
+        dtypes = {str: str, bool: bool, int: np.int64, float: np.float64}
+        return {name: np.array(col, dtype=dtypes[typ]) for (name, typ), col in zip(COLUMNS.items(), cols)}
 
     def run(self, callbacks=(), progress: bool = True, checkpoint=None) -> dict:
         """Step until every agent has `config.episodes` episodes; returns the record table.
@@ -292,10 +321,15 @@ class Trainer:
         return self.table()
 
 
+_TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "buffer", "rand", "obs", "global_step",
+                  "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows")
+"""Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
+
+
 def _save_checkpoint(trainer: Trainer, path: Path) -> None:
     state = {
         "config": dataclasses.asdict(trainer.config),
-        "trainer": {k: v for k, v in trainer.__dict__.items() if k not in ("config", "dqn")},
+        "trainer": {k: getattr(trainer, k) for k in _TRAINER_STATE},
         "q_network": trainer.dqn.q_network.state_dict(),
         "target_network": trainer.dqn.target_network.state_dict(),
         "optimizer": trainer.dqn.optimizer.state_dict(),
@@ -346,8 +380,12 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     _check_writable(out)
     ckpt, records_path, config_path = out / "checkpoint.pt", out / "records.csv", out / "config.json"
     meta = {"config": dataclasses.asdict(config), "command": command}
+    if config.checkpoint_every and config.env not in CHECKPOINTABLE_ENVS:
+        raise ValueError(f"checkpoint_every must be 0 for env {config.env!r}: its live Gymnasium envs "
+                         f"cannot be checkpointed (checkpoints work for {sorted(CHECKPOINTABLE_ENVS)})")
     if config_path.exists():
         old = json.loads(config_path.read_text())
+        meta["command"] = old.get("command") or command
         if not resume:
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")

@@ -24,9 +24,11 @@ def test_train_writes_table_and_config(tmp_path, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--algo", "ppo"], "algo must be one of"),
     (["--env", "nope"], "env must be one of"),
-    (["--episodes", "0"], "episodes must be an integer > 0"),
+    (["--episodes", "0"], "episodes must be an integer >= 1"),
     (["--eta", "-1", "--msr"], "eta must be finite and > 0"),
     (["--seeds", "a-b"], "seeds must look like"),
+    (["--env-kwargs", '{"bogus": 1}'], "env_kwargs {'bogus': 1} do not fit env 'maze'"),
+    (["--env", "lunar", "--checkpoint-every", "100"], "checkpoint_every must be 0 for env 'lunar'"),
 ])
 def test_bad_arguments_exit_2_without_traceback(tmp_path, args, message):
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--out", str(tmp_path / "o"), *QUICK, *args],

@@ -59,8 +59,8 @@ def test_td_targets_dqn_and_double():
 def test_dueling_head_subtracts_mean_advantage():
     net = QNetwork([np.random.default_rng(0)], 2, 4, hidden=(8,), dueling=True)
     obs = torch.randn(1, 5, 2)
-    h = torch.relu(net.trunk[0](obs))
-    assert torch.allclose(net(obs).mean(-1, keepdim=True), net.value(h), atol=1e-6)
+    value = net.head(torch.relu(net.trunk[0](obs)))[..., :1]
+    assert torch.allclose(net(obs).mean(-1, keepdim=True), value, atol=1e-6)
 
 
 def test_epsilon_schedule():
@@ -91,7 +91,7 @@ def test_agents_in_a_batch_are_independent(algo):
     alone.update(*[a[:1] for a in data])
     for p0, p1, pa in zip(*runs, [p.detach()[0] for p in alone.params]):
         assert torch.equal(p0, p1)
-        assert torch.allclose(p0, pa, atol=1e-6)
+        assert torch.equal(p0, pa)
 
 
 def test_agent_weights_come_from_its_seed():

@@ -54,6 +54,13 @@ def test_agent_depends_on_its_seed_not_on_its_batch(table):
     assert_tables_equal(alone, select(table, agent="dqn_msr2_s1"))
 
 
+def test_dueling_agent_depends_on_its_seed_not_on_its_batch():
+    config = dict(algo="dueling", **{**QUICK, "episodes": 80})
+    batch = train(Config(seeds=(0, 1, 2, 3), **config), progress=False)
+    alone = train(Config(seeds=(3,), **config), progress=False)
+    assert_tables_equal(alone, select(batch, agent="dueling_s3"))
+
+
 def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     config = Config(seeds=(0, 1), msr=True, checkpoint_every=100, **QUICK)
     full = train(config, progress=False)
@@ -86,6 +93,8 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     ({"env": "nope-v9"}, "env"), ({"algo": "ppo"}, "algo"), ({"episodes": 0}, "episodes"),
     ({"eta": (0.0,)}, "eta"), ({"eta": (float("nan"),)}, "eta"), ({"gamma": 1.5}, "gamma"),
     ({"seeds": ()}, "seeds"), ({"lr": -1.0}, "lr"), ({"sigma": 0.0}, "sigma"),
+    ({"batch_size": 64, "buffer_size": 32}, "batch_size"), ({"buffer_size": 2.5}, "buffer_size"),
+    ({"eta": "25"}, "eta"), ({"threads": 0}, "threads"), ({"env_kwargs": [1]}, "env_kwargs"),
 ])
 def test_bad_config_names_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=f"^{name} must be"):
@@ -105,3 +114,16 @@ def test_dqn_learns_the_maze():
     for agent in dict.fromkeys(table["agent"]):
         rows = select(table, agent=agent)
         assert convergence_episode(rows["hit_rate"]) is not None, agent
+
+
+def test_truncation_bootstraps_and_ends_the_msr_episode():
+    """With max_steps=1 every episode is truncated, never terminated: replay stores
+    terminated=0 (the target bootstraps), and each step is an episode's first (MSR leaves it)."""
+    from msr_tutorial.train import Trainer
+
+    trainer = Trainer(Config(seeds=(0, 1), msr=True, env_kwargs={"max_steps": 1}, **QUICK))
+    for _ in range(50):
+        trainer.step()
+    assert trainer.buffer.size == 50 and not trainer.buffer.terminated.any()
+    table = trainer.table()
+    assert (table["steps"] == 1).all() and (table["msr_modified"] == 0).all()

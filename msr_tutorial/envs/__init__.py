@@ -15,12 +15,15 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["ENV_IDS", "GymBatch", "make_batched"]
+__all__ = ["ENV_IDS", "CHECKPOINTABLE_ENVS", "GymBatch", "make_batched"]
 
 gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze")
 
 ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "lunar": "LunarLander-v3"}
 """Short names the CLI accepts, and the Gymnasium ids they stand for."""
+
+CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"]}
+"""Envs whose batched form is plain numpy state, so a training checkpoint can hold it."""
 
 
 class GymBatch:
@@ -41,7 +44,7 @@ class GymBatch:
                 and len(self.single_observation_space.shape) == 1):
             raise ValueError(f"env {env_id!r} must have a flat Box observation space, "
                              f"it has {self.single_observation_space}")
-        self._obs = None
+        self._obs = np.zeros((n_envs,) + self.single_observation_space.shape, np.float32)
 
     def reset(self, seeds=None) -> np.ndarray:
         seeds = [None] * self.n_envs if seeds is None else list(seeds)
@@ -63,18 +66,20 @@ class GymBatch:
             self._obs[i] = self.envs[i].reset()[0]
         return self._obs.copy()
 
-    def __getstate__(self):
-        raise TypeError("GymBatch wraps live Gymnasium envs, which cannot be checkpointed; "
-                        "train it with checkpoint_every=0")
 
 
 def make_batched(env: str, n_envs: int, env_kwargs: dict | None = None):
     """The batched form of `env` (a short name from `ENV_IDS` or any Gymnasium id) with N copies."""
     kwargs = dict(env_kwargs or {})
-    if env in ("maze", ENV_IDS["maze"]):
-        from .maze import BatchedGridMaze
-        return BatchedGridMaze(n_envs, **kwargs)
     env_id = ENV_IDS.get(env, env)
     if env_id not in gym.registry:
         raise ValueError(f"env must be one of {sorted(ENV_IDS)} or a registered Gymnasium id, got {env!r}")
-    return GymBatch(env_id, n_envs, **kwargs)
+    try:
+        if env_id == ENV_IDS["maze"]:
+            from .maze import BatchedGridMaze
+            return BatchedGridMaze(n_envs, **kwargs)
+        return GymBatch(env_id, n_envs, **kwargs)
+    except TypeError as e:  # an unknown keyword argument
+        raise ValueError(f"env_kwargs {kwargs} do not fit env {env!r}: {e}") from None
+    except gym.error.Error as e:  # e.g. a missing optional dependency (box2d)
+        raise ValueError(f"env {env!r} cannot be made: {e}") from None
