@@ -2,20 +2,17 @@
 
 One `DQN` object holds all agents' online and target networks (weights [n_agents, ...]) and a
 single Adam optimizer. Adam works elementwise, so one optimizer over the stacked weights is N
-independent optimizers; the summed loss gives each agent the gradient of its own loss.
+independent optimizers; each agent's gradient is the gradient of its own loss.
 """
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from .networks import QNetwork
 
-__all__ = ["ALGOS", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "Adam", "DQN", "linear_epsilon", "td_target"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
@@ -46,6 +43,38 @@ def td_target(reward, terminated, next_q_target, gamma: float, next_q_online=Non
     return reward + gamma * (1.0 - terminated) * next_v
 
 
+class Adam:
+    """Adam on one flat parameter tensor: `torch.optim.Adam`'s update, op for op (no weight decay).
+
+    The parameters of all agents and layers live in one tensor, so a step is six elementwise
+    ops whatever the number of agents; being elementwise, it is N independent optimizers.
+    """
+
+    def __init__(self, param: torch.Tensor, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.param, self.lr, self.betas, self.eps = param, lr, betas, eps
+        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
+        self._denom = torch.empty_like(param)
+        self.t = 0
+
+    def step(self, grad: torch.Tensor) -> None:
+        beta1, beta2 = self.betas
+        self.t += 1
+        self.exp_avg.lerp_(grad, 1 - beta1)
+        self.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+        step_size = -self.lr / (1 - beta1 ** float(self.t))
+        torch.sqrt(self.exp_avg_sq, out=self._denom)
+        self._denom.div_((1 - beta2 ** float(self.t)) ** 0.5).add_(self.eps)
+        self.param.addcdiv_(self.exp_avg, self._denom, value=step_size)
+
+    def state_dict(self) -> dict:
+        return {"t": self.t, "exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.t = state["t"]
+        self.exp_avg.copy_(state["exp_avg"])
+        self.exp_avg_sq.copy_(state["exp_avg_sq"])
+
+
 class DQN:
     """Online and target Q-networks of N agents, their optimizer and the update step.
 
@@ -67,12 +96,11 @@ class DQN:
         if loss not in ("mse", "huber"):
             raise ValueError(f"loss must be 'mse' or 'huber', got {loss!r}")
         rngs = [np.random.default_rng(np.random.SeedSequence([int(s), 0x5EED])) for s in seeds]
-        self.algo, self.gamma, self.max_grad_norm = algo, gamma, max_grad_norm
-        self.loss_fn = F.mse_loss if loss == "mse" else F.smooth_l1_loss
+        self.algo, self.gamma, self.loss, self.max_grad_norm = algo, gamma, loss, max_grad_norm
         self.q_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
-        self.target_network = copy.deepcopy(self.q_network).requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.q_network.parameters(), lr=lr, foreach=True)
-        self.params = list(self.q_network.parameters())
+        self.target_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
+        self.target_network.copy_from(self.q_network)
+        self.optimizer = Adam(self.q_network.flat, lr)
 
     @torch.inference_mode()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
@@ -80,28 +108,39 @@ class DQN:
         q = self.q_network(torch.from_numpy(obs).unsqueeze(1))
         return q.squeeze(1).argmax(dim=-1).numpy()
 
-    def update(self, obs, action, reward, next_obs, terminated) -> torch.Tensor:
+    @torch.no_grad()
+    def update(self, obs, action, reward, next_obs, terminated) -> np.ndarray:
         """One gradient step for every agent on its minibatch (numpy arrays [n, b, ...]).
 
-        Returns each agent's TD loss [n_agents] (a detached tensor: no host sync here).
+        Loss per agent: mean over the batch of (y − Q(s, a; θ))² (or Huber); the gradient is
+        written out (dL/dQ at the taken action, then `QNetwork.backward`). Returns each agent's
+        TD loss [n_agents] (float32).
         """
         obs, next_obs = torch.from_numpy(obs), torch.from_numpy(next_obs)
-        action = torch.from_numpy(action)
+        action = torch.from_numpy(action).unsqueeze(-1)
         reward, terminated = torch.from_numpy(reward), torch.from_numpy(terminated)
-        with torch.no_grad():
-            next_q_online = self.q_network(next_obs) if self.algo == "double" else None
-            y = td_target(reward, terminated, self.target_network(next_obs), self.gamma, next_q_online)
-        q = self.q_network(obs).gather(-1, action.unsqueeze(-1)).squeeze(-1)
-        per_agent = self.loss_fn(q, y, reduction="none").mean(dim=1)
-        self.optimizer.zero_grad(set_to_none=False)
-        per_agent.sum().backward()
+        next_q_online = self.q_network(next_obs) if self.algo == "double" else None
+        y = td_target(reward, terminated, self.target_network(next_obs), self.gamma, next_q_online)
+        q_all = self.q_network.forward_train(obs)
+        diff = q_all.gather(-1, action).squeeze(-1) - y  # [n, b]
+        inv_b = 1.0 / diff.shape[1]
+        if self.loss == "mse":
+            per_agent = diff.square().mean(dim=1)
+            grad = (diff * 2.0) * inv_b
+        else:  # smooth L1 with β = 1
+            abs_diff = diff.abs()
+            per_agent = torch.where(abs_diff < 1, 0.5 * diff.square(), abs_diff - 0.5).mean(dim=1)
+            grad = diff.clamp(-1.0, 1.0) * inv_b
+        grad_q = torch.zeros_like(q_all).scatter_(-1, action, grad.unsqueeze(-1))
+        self.q_network.backward(grad_q)
         if self.max_grad_norm is not None:
             self._clip_per_agent(self.max_grad_norm)
-        self.optimizer.step()
-        return per_agent.detach()
+        self.optimizer.step(self.q_network.grad_flat)
+        return per_agent.numpy()
 
     def _clip_per_agent(self, max_norm: float) -> None:
-        grads = [p.grad for p in self.params]
+        net = self.q_network
+        grads = [g for pair in zip(net.grad_weights, net.grad_biases) for g in pair]
         sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)
         scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
         for g in grads:
@@ -109,4 +148,13 @@ class DQN:
 
     def sync_target(self) -> None:
         """Hard target update θ⁻ ← θ (every C steps)."""
-        self.target_network.load_state_dict(self.q_network.state_dict())
+        self.target_network.copy_from(self.q_network)
+
+    def state_dict(self) -> dict:
+        return {"q_network": self.q_network.flat.clone(), "target_network": self.target_network.flat.clone(),
+                "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.q_network.flat.copy_(state["q_network"])
+        self.target_network.flat.copy_(state["target_network"])
+        self.optimizer.load_state_dict(state["optimizer"])

@@ -3,6 +3,12 @@
 One `torch.baddbmm` per layer computes all agents' layers in a single call, so N agents cost
 one forward and one backward, not N. Agents never share parameters: agent i's gradient is
 the gradient of its own loss. N = 1 is the plain single-network case.
+
+The backward pass is written out by hand (three lines per layer, below) instead of going
+through autograd, and all parameters live in one flat tensor, so the optimizer updates every
+agent's every weight with a handful of elementwise ops. For networks this small, autograd's
+and the per-tensor optimizer's bookkeeping cost more than the arithmetic (see bench/).
+`tests/test_replay_dqn.py` checks these gradients against autograd.
 """
 
 from __future__ import annotations
@@ -11,63 +17,98 @@ import math
 
 import numpy as np
 import torch
-from torch import nn
 
-__all__ = ["BatchedLinear", "QNetwork"]
+__all__ = ["QNetwork", "mlp_forward"]
 
 
-class BatchedLinear(nn.Module):
-    """N independent linear layers: y[i] = x[i] @ W[i] + b[i].
+def mlp_forward(weights, biases, obs: torch.Tensor, dueling: bool, activations: list | None = None):
+    """Q(s, ·) of a batched MLP: [Linear, ReLU] × hidden, Linear (+ dueling combination).
 
-    Shapes: x [n_agents, batch, in_features] → y [n_agents, batch, out_features].
-    Initialized like `nn.Linear` (uniform ±1/sqrt(in_features)) from each agent's own seed.
+    weights[l] [n_agents, in, out], biases[l] [n_agents, 1, out], obs [n_agents, batch, obs_dim]
+    → Q [n_agents, batch, n_actions]. Appends each layer's input to `activations` if given.
+    Dueling (eq. 6): the last layer outputs [V, A_1..A_k], combined with the mean-advantage
+    subtraction of Wang et al. (2016), Q = V + A − mean_a A, which makes V and A identifiable
+    (the paper's eq. 6 writes the plain sum). One layer computes V and A together: a separate
+    width-1 matmul would round differently with the batch size, and an agent's run should not
+    depend on the batch it trains in.
     """
+    h = obs
+    last = len(weights) - 1
+    for layer, (w, b) in enumerate(zip(weights, biases)):
+        if activations is not None:
+            activations.append(h)
+        h = torch.baddbmm(b, h, w)
+        if layer < last:
+            h = torch.relu(h)
+    if not dueling:
+        return h
+    value, adv = h[..., :1], h[..., 1:]
+    return value + adv - adv.mean(dim=-1, keepdim=True)
 
-    def __init__(self, rngs, in_features: int, out_features: int):
-        super().__init__()
-        bound = 1.0 / math.sqrt(in_features)
-        w = np.stack([rng.uniform(-bound, bound, (in_features, out_features)) for rng in rngs])
-        b = np.stack([rng.uniform(-bound, bound, (1, out_features)) for rng in rngs])
-        self.weight = nn.Parameter(torch.from_numpy(w).float())
-        self.bias = nn.Parameter(torch.from_numpy(b).float())
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
-
-
-class QNetwork(nn.Module):
-    """Batched MLP Q-network, plain or dueling (paper Fig. 1).
-
-    Plain: obs → [Linear, ReLU] × len(hidden) → Linear → Q(s, ·).
-    Dueling (eq. 6): the same trunk, then a value head V(s) and an advantage head A(s, ·),
-    combined with the mean-advantage subtraction of Wang et al. (2016),
-    Q(s, a) = V(s) + A(s, a) − mean_a' A(s, a'), which makes V and A identifiable; the paper's
-    eq. 6 writes the plain sum.
+class QNetwork:
+    """A batched MLP Q-network (plain or dueling, paper Fig. 1) with a hand-written backward.
 
     Args:
-        rngs: one `numpy.random.Generator` per agent (initial weights are drawn from it).
+        rngs: one `numpy.random.Generator` per agent; agent i's initial weights are drawn from
+            rngs[i] alone, like `nn.Linear` (uniform ±1/sqrt(fan_in)), layer by layer.
         obs_dim, n_actions: input and output sizes.
         hidden: widths of the hidden layers.
         dueling: use the dueling head.
 
-    Shapes: obs [n_agents, batch, obs_dim] → Q [n_agents, batch, n_actions].
+    Attributes: `flat` (all parameters, one 1-D tensor), `weights`/`biases` (views into it,
+    [n_agents, in, out] / [n_agents, 1, out]), and `grad_flat` with `grad_weights`/`grad_biases`
+    of the same layout, filled by `backward`.
     """
 
     def __init__(self, rngs, obs_dim: int, n_actions: int, hidden=(64, 64), dueling: bool = False):
-        super().__init__()
-        sizes = [obs_dim, *hidden]
-        self.trunk = nn.ModuleList(BatchedLinear(rngs, i, o) for i, o in zip(sizes[:-1], sizes[1:]))
-        self.dueling = dueling
-        # Dueling: one layer computes [V, A_1..A_n] (a width-1 matmul alone would round
-        # differently with the batch size, and an agent's run should not depend on its batch).
-        self.head = BatchedLinear(rngs, sizes[-1], n_actions + int(dueling))
+        self.n_agents, self.dueling = len(rngs), dueling
+        self.sizes = [obs_dim, *hidden, n_actions + int(dueling)]
+        self.shapes = [s for i, o in zip(self.sizes[:-1], self.sizes[1:]) for s in ((i, o), (1, o))]
+        total = sum(self.n_agents * a * b for a, b in self.shapes)
+        self.flat = torch.zeros(total)
+        self.grad_flat = torch.zeros(total)
+        params, grads = self._views(self.flat), self._views(self.grad_flat)
+        self.weights, self.biases = params[0::2], params[1::2]
+        self.grad_weights, self.grad_biases = grads[0::2], grads[1::2]
+        for w, b in zip(self.weights, self.biases):
+            bound = 1.0 / math.sqrt(w.shape[1])
+            w.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, w.shape[1:]) for r in rngs])))
+            b.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, b.shape[1:]) for r in rngs])))
+        self._acts: list[torch.Tensor] = []
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        h = obs
-        for layer in self.trunk:
-            h = torch.relu(layer(h))
-        out = self.head(h)
-        if not self.dueling:
-            return out
-        value, adv = out[..., :1], out[..., 1:]
-        return value + adv - adv.mean(dim=-1, keepdim=True)
+    def _views(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        out, offset = [], 0
+        for a, b in self.shapes:
+            size = self.n_agents * a * b
+            out.append(flat[offset:offset + size].view(self.n_agents, a, b))
+            offset += size
+        return out
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values, no gradient bookkeeping: obs [n, batch, obs_dim] → [n, batch, n_actions]."""
+        return mlp_forward(self.weights, self.biases, obs, self.dueling)
+
+    def forward_train(self, obs: torch.Tensor) -> torch.Tensor:
+        """Like `__call__`, keeping each layer's input for the next `backward`."""
+        self._acts = []
+        return mlp_forward(self.weights, self.biases, obs, self.dueling, self._acts)
+
+    def backward(self, grad_q: torch.Tensor) -> None:
+        """Write dL/dθ into `grad_flat`, given dL/dQ [n, batch, n_actions] of the last `forward_train`."""
+        g = grad_q
+        if self.dueling:  # Q = V + A − mean(A): dV = Σ_a dQ, dA = dQ − mean_a dQ
+            g = torch.cat([grad_q.sum(-1, keepdim=True), grad_q - grad_q.mean(-1, keepdim=True)], dim=-1)
+        for layer in range(len(self.weights) - 1, -1, -1):
+            h = self._acts[layer]
+            torch.bmm(h.transpose(1, 2), g, out=self.grad_weights[layer])  # dW = hᵀ g
+            torch.sum(g, dim=1, keepdim=True, out=self.grad_biases[layer])  # db = Σ_batch g
+            if layer:
+                g = torch.bmm(g, self.weights[layer].transpose(1, 2)).mul_(h > 0)  # through ReLU
+
+    def copy_from(self, other: QNetwork) -> None:
+        self.flat.copy_(other.flat)
+
+    def agent_params(self, i: int) -> list[torch.Tensor]:
+        """Agent i's parameters (copies), [W_0, b_0, W_1, b_1, ...] without the agent axis."""
+        return [p[i].clone() for p in self._views(self.flat)]

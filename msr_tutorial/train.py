@@ -220,10 +220,9 @@ class Trainer:
         if not hasattr(self, "ep_return"):
             self.ep_return, self.ep_len = np.zeros(n), np.zeros(n, np.int64)
             self.ep_modified, self.ep_updates = np.zeros(n, np.int64), np.zeros(n, np.int64)
-            self.ep_loss = torch.zeros(n, dtype=torch.float64)
-        for arr in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates):
+            self.ep_loss = np.zeros(n)
+        for arr in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates, self.ep_loss):
             arr[mask] = 0
-        self.ep_loss[torch.from_numpy(mask)] = 0.0
 
     @property
     def done(self) -> bool:
@@ -260,7 +259,7 @@ class Trainer:
         return finished
 
     def _record(self, finished, success, eps):
-        loss = self.ep_loss.numpy()
+        loss = self.ep_loss
         new = []
         for i in finished:
             if self.episode_count[i] >= self.config.episodes:
@@ -330,9 +329,7 @@ def _save_checkpoint(trainer: Trainer, path: Path) -> None:
     state = {
         "config": dataclasses.asdict(trainer.config),
         "trainer": {k: getattr(trainer, k) for k in _TRAINER_STATE},
-        "q_network": trainer.dqn.q_network.state_dict(),
-        "target_network": trainer.dqn.target_network.state_dict(),
-        "optimizer": trainer.dqn.optimizer.state_dict(),
+        "dqn": trainer.dqn.state_dict(),
     }
     buf = io.BytesIO()
     torch.save(state, buf)
@@ -349,9 +346,7 @@ def _load_checkpoint(path: Path, config: Config) -> Trainer:
     trainer.config = config
     trainer.dqn = DQN(config.algo, [s["seed"] for s in trainer.specs], trainer.obs_dim, trainer.n_actions,
                       config.hidden, config.lr, config.gamma, config.loss, config.max_grad_norm)
-    trainer.dqn.q_network.load_state_dict(state["q_network"])
-    trainer.dqn.target_network.load_state_dict(state["target_network"])
-    trainer.dqn.optimizer.load_state_dict(state["optimizer"])
+    trainer.dqn.load_state_dict(state["dqn"])
     return trainer
 
 

@@ -6,7 +6,7 @@ import torch
 
 from msr_tutorial.dqn import DQN, linear_epsilon, td_target
 from msr_tutorial.msr import MSRTransform, msr_reward
-from msr_tutorial.networks import QNetwork
+from msr_tutorial.networks import QNetwork, mlp_forward
 from msr_tutorial.replay import ReplayBuffer
 from msr_tutorial.rng import AgentRandom
 
@@ -59,8 +59,33 @@ def test_td_targets_dqn_and_double():
 def test_dueling_head_subtracts_mean_advantage():
     net = QNetwork([np.random.default_rng(0)], 2, 4, hidden=(8,), dueling=True)
     obs = torch.randn(1, 5, 2)
-    value = net.head(torch.relu(net.trunk[0](obs)))[..., :1]
+    hidden = torch.relu(torch.baddbmm(net.biases[0], obs, net.weights[0]))
+    value = torch.baddbmm(net.biases[1], hidden, net.weights[1])[..., :1]
+    assert net(obs).shape == (1, 5, 4)
     assert torch.allclose(net(obs).mean(-1, keepdim=True), value, atol=1e-6)
+
+
+def autograd_loss_grad(net, obs, action, y, loss):
+    """Reference gradient of Σ_agents mean_batch loss(Q(s, a) − y), by autograd through mlp_forward."""
+    leaves = [p.detach().clone().requires_grad_() for pair in zip(net.weights, net.biases) for p in pair]
+    q = mlp_forward(leaves[0::2], leaves[1::2], obs, net.dueling).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+    fn = torch.nn.functional.mse_loss if loss == "mse" else torch.nn.functional.smooth_l1_loss
+    fn(q, y, reduction="none").mean(dim=1).sum().backward()
+    return torch.cat([p.grad.flatten() for p in leaves])
+
+
+@pytest.mark.parametrize("algo, loss", [("dqn", "mse"), ("double", "mse"), ("dueling", "mse"), ("dueling", "huber")])
+def test_hand_written_gradient_matches_autograd(algo, loss):
+    dqn = DQN(algo, [0, 1, 2], 2, 4, hidden=(16, 8), gamma=0.9, loss=loss)
+    obs, action, reward, next_obs, term = batch(3)
+    obs_t, action_t = torch.from_numpy(obs), torch.from_numpy(action)
+    with torch.no_grad():
+        nq = dqn.q_network(torch.from_numpy(next_obs)) if algo == "double" else None
+        y = td_target(torch.from_numpy(reward), torch.from_numpy(term), dqn.target_network(torch.from_numpy(next_obs)),
+                      0.9, nq)
+    expected = autograd_loss_grad(dqn.q_network, obs_t, action_t, y, loss)
+    dqn.update(obs, action, reward, next_obs, term)
+    torch.testing.assert_close(dqn.q_network.grad_flat, expected, rtol=1e-5, atol=1e-7)
 
 
 def test_epsilon_schedule():
@@ -86,23 +111,25 @@ def test_agents_in_a_batch_are_independent(algo):
     for d in (data, other):
         dqn = DQN(algo, [0, 1], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
         dqn.update(*d)
-        runs.append([p.detach()[0].clone() for p in dqn.params])
+        runs.append(dqn.q_network.agent_params(0))
     alone = DQN(algo, [0], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
     alone.update(*[a[:1] for a in data])
-    for p0, p1, pa in zip(*runs, [p.detach()[0] for p in alone.params]):
+    for p0, p1, pa in zip(*runs, alone.q_network.agent_params(0)):
         assert torch.equal(p0, p1)
         assert torch.equal(p0, pa)
 
 
 def test_agent_weights_come_from_its_seed():
     a, b = DQN("dqn", [3, 4], 2, 4), DQN("dqn", [4], 2, 4)
-    assert torch.equal(a.params[0][1], b.params[0][0]) and not torch.equal(a.params[0][0], a.params[0][1])
+    wa, wb = a.q_network.weights[0], b.q_network.weights[0]
+    assert torch.equal(wa[1], wb[0]) and not torch.equal(wa[0], wa[1])
 
 
 def test_grad_clipping_is_per_agent():
     dqn = DQN("dqn", [0, 1], 2, 4, hidden=(16,), max_grad_norm=0.01)
     dqn.update(*batch(2))
-    norms = torch.stack([p.grad.pow(2).flatten(1).sum(1) for p in dqn.params]).sum(0).sqrt()
+    net = dqn.q_network
+    norms = torch.stack([g.pow(2).flatten(1).sum(1) for g in net.grad_weights + net.grad_biases]).sum(0).sqrt()
     assert torch.all(norms <= 0.01 + 1e-6)
 
 
