@@ -24,7 +24,7 @@ import time
 import torch
 
 import msr_tutorial  # noqa: F401  (registers the envs)
-from msr_tutorial.train import Config, Trainer
+from msr_tutorial.train import Config, Trainer, torch_settings
 
 # The maze stands in for msr_tutorial/UAVSearch-v0 until that env exists.
 SETTINGS = [("maze", 1), ("maze", 10), ("maze", 60), ("lunar", 1), ("lunar", 10)]
@@ -41,15 +41,15 @@ def config(env: str, n: int) -> Config:
 def time_ours(env: str, n: int, steps: int, repeats: int) -> list[float]:
     """Agent-steps/s of `repeats` timed blocks of `steps` lockstep steps, N agents."""
     trainer = Trainer(config(env, n))
-    torch.set_num_threads(THREADS)
-    while trainer.global_step < LEARNING_STARTS + 200:  # warm-up: every timed step trains
-        trainer.step()
     rates = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(steps):
+    with torch_settings(THREADS):  # what Trainer.run uses
+        while trainer.global_step < LEARNING_STARTS + 200:  # warm-up: every timed step trains
             trainer.step()
-        rates.append(n * steps / (time.perf_counter() - t))
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for _ in range(steps):
+                trainer.step()
+            rates.append(n * steps / (time.perf_counter() - t))
     return rates
 
 

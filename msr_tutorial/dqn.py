@@ -43,6 +43,9 @@ def td_target(reward, terminated, next_q_target, gamma: float, next_q_online=Non
     return reward + gamma * (1.0 - terminated) * next_v
 
 
+_TINY = float(torch.finfo(torch.float32).tiny)
+
+
 class Adam:
     """Adam on one flat parameter tensor: `torch.optim.Adam`'s update, op for op (no weight decay).
 
@@ -62,7 +65,9 @@ class Adam:
         self.exp_avg.lerp_(grad, 1 - beta1)
         self.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
         step_size = -self.lr / (1 - beta1 ** float(self.t))
-        torch.sqrt(self.exp_avg_sq, out=self._denom)
+        # sqrt(max(v, tiny)): sqrt is many times slower on exact zeros (dead units), and for
+        # v = 0 both give exactly eps after the division and "+ eps" below.
+        torch.clamp_min(self.exp_avg_sq, _TINY, out=self._denom).sqrt_()
         self._denom.div_((1 - beta2 ** float(self.t)) ** 0.5).add_(self.eps)
         self.param.addcdiv_(self.exp_avg, self._denom, value=step_size)
 

@@ -103,8 +103,8 @@ class QNetwork:
             h = self._acts[layer]
             torch.bmm(h.transpose(1, 2), g, out=self.grad_weights[layer])  # dW = hᵀ g
             torch.sum(g, dim=1, keepdim=True, out=self.grad_biases[layer])  # db = Σ_batch g
-            if layer:
-                g = torch.bmm(g, self.weights[layer].transpose(1, 2)).mul_(h > 0)  # through ReLU
+            if layer:  # through the ReLU: zero where its output h was 0 (autograd's own op)
+                g = torch.ops.aten.threshold_backward(torch.bmm(g, self.weights[layer].transpose(1, 2)), h, 0)
 
     def copy_from(self, other: QNetwork) -> None:
         self.flat.copy_(other.flat)

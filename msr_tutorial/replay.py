@@ -39,7 +39,7 @@ class ReplayBuffer:
         self.terminated = np.zeros(shape, np.float32)
         self.pos = 0
         self.size = 0
-        self._agents = np.arange(n_agents)[:, None]
+        self._offsets = np.arange(n_agents)[:, None] * capacity  # row of (agent, 0) in the flat view
 
     def add(self, obs, action, raw_reward, next_obs, terminated, done):
         """Store one transition per agent. All arrays have a leading [n_agents] axis.
@@ -64,6 +64,10 @@ class ReplayBuffer:
 
         Returns (obs [n, b, obs_dim], action [n, b], reward [n, b] (stored), next_obs, terminated).
         """
-        a = self._agents
-        return (self.obs[a, idx], self.action[a, idx], self.reward[a, idx],
-                self.next_obs[a, idx], self.terminated[a, idx])
+        flat = (idx + self._offsets).ravel()
+        n, b = idx.shape
+
+        def take(arr):
+            return np.take(arr.reshape(n * self.capacity, -1), flat, axis=0).reshape(n, b, *arr.shape[2:])
+
+        return take(self.obs), take(self.action), take(self.reward), take(self.next_obs), take(self.terminated)

@@ -37,12 +37,27 @@ class AgentRandom:
         seeds = [int(s) for s in seeds]
         self.keys = np.array([np.random.SeedSequence(s).generate_state(1, np.uint64)[0] for s in seeds],
                              dtype=np.uint64)
+        self._cache: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
+
+    BLOCK = 256
+    """Steps drawn at once per stream: the hot loop reads a cached slice instead of hashing."""
+
+    def _hash(self, steps: np.ndarray, stream: int, size: int) -> np.ndarray:
+        """Uniform draws [n_agents, len(steps), size] for the given global steps of one stream."""
+        base = ((steps.astype(np.uint64) * np.uint64(4) + np.uint64(stream)) << np.uint64(20))
+        counter = base[:, None] + np.arange(size, dtype=np.uint64)[None, :]
+        z = _splitmix64(self.keys[:, None, None] ^ _splitmix64(counter)[None])
+        return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2**53)
 
     def uniform(self, step: int, stream: int, size: int = 1) -> np.ndarray:
-        """Draws of shape [n_agents, size] for this global step and stream."""
-        counter = np.uint64(((int(step) * 4 + stream) << 20) % 2**64) + np.arange(size, dtype=np.uint64)
-        z = _splitmix64(self.keys[:, None] ^ _splitmix64(counter)[None, :])
-        return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2**53)
+        """Draws of shape [n_agents, size] for this global step and stream (a pure function of
+        seed, step, stream and slot; blocks of `BLOCK` steps are computed at once and cached)."""
+        start = step - step % self.BLOCK
+        cached = self._cache.get((stream, size))
+        if cached is None or cached[0] != start:
+            cached = (start, self._hash(np.arange(start, start + self.BLOCK), stream, size))
+            self._cache[(stream, size)] = cached
+        return cached[1][:, step - start]
 
     def integers(self, step: int, stream: int, high, size: int = 1) -> np.ndarray:
         """Integers in [0, high) of shape [n_agents, size]; `high` is a scalar or [n_agents, 1]."""

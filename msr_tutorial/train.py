@@ -13,6 +13,7 @@ one has. An agent that finished early keeps stepping with the others, unrecorded
 from __future__ import annotations
 
 import ast
+import contextlib
 import dataclasses
 import inspect
 import io
@@ -34,7 +35,7 @@ from .records import COLUMNS, atomic_write_bytes, write_records
 from .replay import ReplayBuffer
 from .rng import AgentRandom
 
-__all__ = ["Config", "PRESETS", "Trainer", "train", "agent_name", "field_docs"]
+__all__ = ["Config", "PRESETS", "Trainer", "torch_settings", "train", "agent_name", "field_docs"]
 
 
 @dataclass
@@ -187,6 +188,21 @@ def field_docs(cls=Config) -> dict[str, str]:
     return docs
 
 
+@contextlib.contextmanager
+def torch_settings(threads: int):
+    """Torch's CPU settings for training, restored afterwards: `threads` threads, and
+    denormal floats flushed to zero (Adam's second moments of tiny gradients are otherwise
+    denormal, and arithmetic on denormals is many times slower)."""
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+        torch.set_num_threads(old_threads)
+
+
 class Trainer:
     """The state of one lockstep run; `run()` trains until every agent has its episodes.
 
@@ -300,22 +316,19 @@ class Trainer:
         total = c.episodes * self.n_agents
         bar = tqdm(total=total, initial=int(np.minimum(self.episode_count, c.episodes).sum()),
                    desc=f"{c.env} {c.algo} x{self.n_agents}", unit="ep", disable=not progress)
-        old_threads = torch.get_num_threads()
-        if c.threads:
-            torch.set_num_threads(c.threads)
         try:
-            while not self.done:
-                n_rows = len(self.rows)
-                finished = self.step()
-                if finished.size and len(self.rows) > n_rows:
-                    new = self.rows[n_rows:]
-                    bar.update(len(new))
-                    for cb in callbacks:
-                        cb(self, new)
-                if checkpoint is not None and c.checkpoint_every and self.global_step % c.checkpoint_every == 0:
-                    checkpoint(self)
+            with torch_settings(c.threads):
+                while not self.done:
+                    n_rows = len(self.rows)
+                    finished = self.step()
+                    if finished.size and len(self.rows) > n_rows:
+                        new = self.rows[n_rows:]
+                        bar.update(len(new))
+                        for cb in callbacks:
+                            cb(self, new)
+                    if checkpoint is not None and c.checkpoint_every and self.global_step % c.checkpoint_every == 0:
+                        checkpoint(self)
         finally:
-            torch.set_num_threads(old_threads)
             bar.close()
         return self.table()
 
