@@ -42,7 +42,7 @@ def time_ours(env: str, n: int, steps: int, repeats: int) -> list[float]:
     """Agent-steps/s of `repeats` timed blocks of `steps` lockstep steps, N agents."""
     trainer = Trainer(config(env, n))
     rates = []
-    with torch_settings(THREADS):  # what Trainer.run uses
+    with torch_settings(THREADS or trainer.threads):  # what Trainer.run uses
         while trainer.global_step < LEARNING_STARTS + 200:  # warm-up: every timed step trains
             trainer.step()
         for _ in range(repeats):
@@ -53,7 +53,7 @@ def time_ours(env: str, n: int, steps: int, repeats: int) -> list[float]:
     return rates
 
 
-def time_sb3(env: str, steps: int, repeats: int) -> list[float]:
+def time_sb3(env: str, steps: int, repeats: int, threads: int) -> list[float]:
     """Env-steps/s of SB3's DQN with the same settings (one agent)."""
     import gymnasium as gym
     from stable_baselines3 import DQN
@@ -64,7 +64,7 @@ def time_sb3(env: str, steps: int, repeats: int) -> list[float]:
                 gradient_steps=1, target_update_interval=c.target_update_interval,
                 exploration_initial_eps=c.eps_start, exploration_final_eps=c.eps_end,
                 policy_kwargs={"net_arch": list(c.hidden)}, device="cpu", seed=0, verbose=0)
-    torch.set_num_threads(THREADS)
+    torch.set_num_threads(threads)
     model.learn(LEARNING_STARTS + 200)
     rates = []
     for _ in range(repeats):
@@ -74,9 +74,9 @@ def time_sb3(env: str, steps: int, repeats: int) -> list[float]:
     return rates
 
 
-def matmul_peak(repeats: int = 5, size: int = 2048) -> float:
-    """Float32 GFLOP/s of a large torch.mm with THREADS threads (the best of `repeats`)."""
-    torch.set_num_threads(THREADS)
+def matmul_peak(threads: int, repeats: int = 5, size: int = 2048) -> float:
+    """Float32 GFLOP/s of a large torch.mm with `threads` threads (the best of `repeats`)."""
+    torch.set_num_threads(threads)
     a, b = torch.randn(size, size), torch.randn(size, size)
     torch.mm(a, b)
     best = min(_timed(lambda: torch.mm(a, b)) for _ in range(repeats))
@@ -98,45 +98,48 @@ def flops_per_agent_step(env: str, obs_dim: int, n_actions: int, batch: int = 32
 
 
 def main() -> None:
-    global THREADS
+    global THREADS  # noqa: PLW0603
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short timings (under 3 minutes)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for both trainers (default 1)")
+    parser.add_argument("--threads", type=int, default=0,
+                        help="torch threads for our trainer (default 0: the trainer's own choice, "
+                             "1 below 8 agents, else 2); SB3 gets 1 (its best here)")
     parser.add_argument("--no-peer", action="store_true", help="skip Stable-Baselines3")
     args = parser.parse_args()
     THREADS = args.threads
     steps, repeats = (300, 3) if args.quick else (1500, 5)
 
-    peak = matmul_peak()
+    peaks = {t: matmul_peak(t) for t in sorted({1, min(2, os.cpu_count() or 1)})}
     results = []
     peer = {}
     for env, n in SETTINGS:
+        if env not in peer and not args.no_peer:  # SB3 at its best thread count
+            peer[env] = max((statistics.median(time_sb3(env, steps, repeats, t)), t) for t in peaks)
+        trainer = Trainer(config(env, n))
+        threads = THREADS or trainer.threads
         ours = statistics.median(time_ours(env, n, steps if n > 1 else 2 * steps, repeats))
-        if env not in peer and not args.no_peer:
-            peer[env] = statistics.median(time_sb3(env, steps, repeats))
-        trainer = Trainer(config(env, 1))
         flops = flops_per_agent_step(env, trainer.obs_dim, trainer.n_actions)
-        results.append({"env": env, "n_agents": n, "ours_agent_steps_per_s": round(ours, 1),
-                        "sb3_steps_per_s": round(peer[env], 1) if env in peer else None,
-                        "ratio": round(ours / peer[env], 2) if env in peer else None,
-                        "gflops": round(ours * flops / 1e9, 3),
-                        "share_of_peak": round(ours * flops / 1e9 / peak, 4)})
+        sb3, sb3_threads = peer.get(env, (None, None))
+        results.append({"env": env, "n_agents": n, "threads": threads, "ours_agent_steps_per_s": round(ours, 1),
+                        "sb3_steps_per_s": round(sb3, 1) if sb3 else None, "sb3_threads": sb3_threads,
+                        "ratio": round(ours / sb3, 2) if sb3 else None, "gflops": round(ours * flops / 1e9, 3),
+                        "share_of_peak": round(ours * flops / 1e9 / peaks[min(threads, max(peaks))], 4)})
         print(f"  measured {env} N={n}: {ours:,.0f} agent-steps/s", file=sys.stderr, flush=True)
 
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, {THREADS} thread(s)"
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}"
     print(f"\nThroughput (agent-steps/s; median of {repeats} x {steps} steps) on {machine}")
-    print(f"float32 matmul peak: {peak:.1f} GFLOP/s\n")
-    print(f"{'env':6} {'N':>3} {'ours':>10} {'SB3 DQN':>9} {'ratio':>7} {'GFLOP/s':>8} {'of peak':>8}")
+    print("float32 matmul peak: " + ", ".join(f"{p:.0f} GFLOP/s with {t} thread(s)" for t, p in peaks.items()) + "\n")
+    print(f"{'env':6} {'N':>3} {'thr':>3} {'ours':>9} {'SB3 DQN':>9} {'ratio':>7} {'GFLOP/s':>8} {'of peak':>8}")
     for r in results:
         sb3 = f"{r['sb3_steps_per_s']:,.0f}" if r["sb3_steps_per_s"] else "-"
         ratio = f"{r['ratio']:.1f}x" if r["ratio"] else "-"
-        print(f"{r['env']:6} {r['n_agents']:>3} {r['ours_agent_steps_per_s']:>10,.0f} {sb3:>9} {ratio:>7} "
-              f"{r['gflops']:>8.2f} {r['share_of_peak']:>8.1%}")
-    print(json.dumps({"machine": machine, "matmul_peak_gflops": round(peak, 1), "steps": steps,
-                      "repeats": repeats, "results": results}))
+        print(f"{r['env']:6} {r['n_agents']:>3} {r['threads']:>3} {r['ours_agent_steps_per_s']:>9,.0f} {sb3:>9} "
+              f"{ratio:>7} {r['gflops']:>8.2f} {r['share_of_peak']:>8.1%}")
+    print("(ours: N agents in one lockstep batch, agent-steps/s in total; SB3: one agent; ratio = ours / SB3)")
+    print(json.dumps({"machine": machine, "matmul_peak_gflops": {str(t): round(p, 1) for t, p in peaks.items()},
+                      "steps": steps, "repeats": repeats, "results": results}))
 
-
-THREADS = 1
+THREADS = 0
 
 if __name__ == "__main__":
     main()

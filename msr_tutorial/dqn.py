@@ -107,7 +107,7 @@ class DQN:
         self.target_network.copy_from(self.q_network)
         self.optimizer = Adam(self.q_network.flat, lr)
 
-    @torch.inference_mode()
+    @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a; θ) per agent: obs [n_agents, obs_dim] → actions [n_agents] int64."""
         q = self.q_network(torch.from_numpy(obs).unsqueeze(1))

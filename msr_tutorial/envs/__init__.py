@@ -52,12 +52,12 @@ class GymBatch:
         return self._obs.copy()
 
     def step(self, actions):
-        out = [env.step(int(a)) for env, a in zip(self.envs, actions)]
-        obs = np.stack([o[0] for o in out]).astype(np.float32)
-        reward = np.array([o[1] for o in out], np.float64)
-        terminated = np.array([o[2] for o in out], bool)
-        truncated = np.array([o[3] for o in out], bool)
-        success = np.array([bool(o[4].get("success", False)) for o in out])
+        n = self.n_envs
+        obs = np.empty_like(self._obs)
+        reward, terminated, truncated, success = np.empty(n), np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
+        for i, (env, a) in enumerate(zip(self.envs, actions.tolist())):
+            obs[i], reward[i], terminated[i], truncated[i], info = env.step(a)
+            success[i] = info.get("success", False)
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, {"success": success}
 
