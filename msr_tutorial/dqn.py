@@ -1,8 +1,9 @@
 """The DQN family for N agents in lockstep: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6).
 
-One `DQN` object holds all agents' online and target networks (weights [n_agents, ...]) and a
-single Adam optimizer. Adam works elementwise, so one optimizer over the stacked weights is N
-independent optimizers; each agent's gradient is the gradient of its own loss.
+One `DQN` object holds all agents' online and target networks (weights [n_agents, ...], all in
+one flat tensor) and a single Adam optimizer. Adam works elementwise, so one optimizer over
+the stacked weights is N independent optimizers; each agent's gradient is the gradient of its
+own loss.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import torch
 
 from .networks import QNetwork
 
-__all__ = ["ALGOS", "Adam", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "DQN", "linear_epsilon", "td_target"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
@@ -43,43 +44,6 @@ def td_target(reward, terminated, next_q_target, gamma: float, next_q_online=Non
     return reward + gamma * (1.0 - terminated) * next_v
 
 
-_TINY = float(torch.finfo(torch.float32).tiny)
-
-
-class Adam:
-    """Adam on one flat parameter tensor: `torch.optim.Adam`'s update, op for op (no weight decay).
-
-    The parameters of all agents and layers live in one tensor, so a step is six elementwise
-    ops whatever the number of agents; being elementwise, it is N independent optimizers.
-    """
-
-    def __init__(self, param: torch.Tensor, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
-        self.param, self.lr, self.betas, self.eps = param, lr, betas, eps
-        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
-        self._denom = torch.empty_like(param)
-        self.t = 0
-
-    def step(self, grad: torch.Tensor) -> None:
-        beta1, beta2 = self.betas
-        self.t += 1
-        self.exp_avg.lerp_(grad, 1 - beta1)
-        self.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-        step_size = -self.lr / (1 - beta1 ** float(self.t))
-        # sqrt(max(v, tiny)): sqrt is many times slower on exact zeros (dead units), and for
-        # v = 0 both give exactly eps after the division and "+ eps" below.
-        torch.clamp_min(self.exp_avg_sq, _TINY, out=self._denom).sqrt_()
-        self._denom.div_((1 - beta2 ** float(self.t)) ** 0.5).add_(self.eps)
-        self.param.addcdiv_(self.exp_avg, self._denom, value=step_size)
-
-    def state_dict(self) -> dict:
-        return {"t": self.t, "exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone()}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.t = state["t"]
-        self.exp_avg.copy_(state["exp_avg"])
-        self.exp_avg_sq.copy_(state["exp_avg_sq"])
-
-
 class DQN:
     """Online and target Q-networks of N agents, their optimizer and the update step.
 
@@ -92,10 +56,13 @@ class DQN:
         gamma: discount γ.
         loss: "mse" (the paper's squared TD error) or "huber" (smooth L1).
         max_grad_norm: clip each agent's gradient to this global norm; None = no clipping.
+        fused_adam: torch's fused Adam kernel (one pass over the weights: fast); False: its
+            foreach kernel, which matches the per-layer `torch.optim.Adam` bit for bit.
     """
 
     def __init__(self, algo: str, seeds, obs_dim: int, n_actions: int, hidden=(64, 64), lr: float = 1e-4,
-                 gamma: float = 0.9, loss: str = "mse", max_grad_norm: float | None = None):
+                 gamma: float = 0.9, loss: str = "mse", max_grad_norm: float | None = None,
+                 fused_adam: bool = True):
         if algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
         if loss not in ("mse", "huber"):
@@ -105,7 +72,11 @@ class DQN:
         self.q_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network.copy_from(self.q_network)
-        self.optimizer = Adam(self.q_network.flat, lr)
+        # One Adam over one flat tensor holding every agent's every weight. Adam is elementwise,
+        # so this is N independent optimizers, stepped with a single kernel call.
+        self.param = torch.nn.Parameter(self.q_network.flat, requires_grad=False)
+        self.param.grad = self.q_network.grad_flat
+        self.optimizer = torch.optim.Adam([self.param], lr=lr, fused=fused_adam, foreach=not fused_adam)
 
     @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
@@ -140,7 +111,7 @@ class DQN:
         self.q_network.backward(grad_q)
         if self.max_grad_norm is not None:
             self._clip_per_agent(self.max_grad_norm)
-        self.optimizer.step(self.q_network.grad_flat)
+        self.optimizer.step()
         return per_agent.numpy()
 
     def _clip_per_agent(self, max_norm: float) -> None:

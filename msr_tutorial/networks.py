@@ -66,6 +66,7 @@ class QNetwork:
         self.sizes = [obs_dim, *hidden, n_actions + int(dueling)]
         self.shapes = [s for i, o in zip(self.sizes[:-1], self.sizes[1:]) for s in ((i, o), (1, o))]
         total = sum(self.n_agents * a * b for a, b in self.shapes)
+        total += -total % 64  # padding: the fused optimizer kernel then takes no scalar tail
         self.flat = torch.zeros(total)
         self.grad_flat = torch.zeros(total)
         params, grads = self._views(self.flat), self._views(self.grad_flat)

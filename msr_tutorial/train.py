@@ -84,6 +84,8 @@ class Config:
     """mse (the paper's squared TD error) or huber"""
     max_grad_norm: float | None = None
     """clip each agent's gradient norm to this; None: no clipping"""
+    fused_adam: bool = True
+    """torch's fused Adam kernel (fast); off: its foreach kernel, bit-identical to per-layer torch.optim.Adam"""
     env_kwargs: dict = field(default_factory=dict)
     """keyword arguments for the environment's constructor"""
     checkpoint_every: int = 20_000
@@ -109,7 +111,7 @@ class Config:
              f"one of {sorted(ENV_IDS)} or a registered Gymnasium id")
         need(self.algo in ALGOS, "algo", f"one of {ALGOS}")
         need(self.loss in ("mse", "huber"), "loss", "'mse' or 'huber'")
-        for name in ("msr", "baseline"):
+        for name in ("msr", "baseline", "fused_adam"):
             need(isinstance(getattr(self, name), (bool, np.bool_)), name, "True or False")
         need(len(self.seeds) > 0 and len(set(self.seeds)) == len(self.seeds) and min(self.seeds) >= 0,
              "seeds", "a non-empty list of distinct integers >= 0")
@@ -219,7 +221,7 @@ class Trainer:
         obs_space, act_space = self.env.single_observation_space, self.env.single_action_space
         self.obs_dim, self.n_actions = int(np.prod(obs_space.shape)), int(act_space.n)
         self.dqn = DQN(c.algo, seeds, self.obs_dim, self.n_actions, c.hidden, c.lr, c.gamma, c.loss,
-                       c.max_grad_norm)
+                       c.max_grad_norm, c.fused_adam)
         msr = MSRTransform([s["msr"] for s in self.specs], [1.0 if not s["msr"] else s["eta"] for s in self.specs],
                            c.sigma)
         self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim, msr)
@@ -359,7 +361,7 @@ def _load_checkpoint(path: Path, config: Config) -> Trainer:
     trainer.__dict__.update(state["trainer"])
     trainer.config = config
     trainer.dqn = DQN(config.algo, [s["seed"] for s in trainer.specs], trainer.obs_dim, trainer.n_actions,
-                      config.hidden, config.lr, config.gamma, config.loss, config.max_grad_norm)
+                      config.hidden, config.lr, config.gamma, config.loss, config.max_grad_norm, config.fused_adam)
     trainer.dqn.load_state_dict(state["dqn"])
     return trainer
 
