@@ -32,16 +32,18 @@ def main() -> None:
     parser.add_argument("--agents", type=int, default=10)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--rows", type=int, default=12, help="rows of each table")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = parser.parse_args()
 
     config = Config.for_env(args.env, seeds=tuple(range(args.agents)), episodes=10**9, hidden=HIDDEN[args.env],
-                            msr=True, learning_starts=500, checkpoint_every=0)
+                            msr=True, learning_starts=500, eps_decay_steps=500, checkpoint_every=0,
+                            threads=args.threads)
     trainer = Trainer(config)
     try:  # the trainer's own torch settings (threads, denormals), where it has them
         from msr_tutorial.train import torch_settings
-        settings = torch_settings(trainer.threads)
+        settings = torch_settings(args.threads)
     except ImportError:
-        torch.set_num_threads(1)
+        torch.set_num_threads(args.threads)
         settings = contextlib.nullcontext()
     with settings:
         while trainer.global_step < 1500:
@@ -59,7 +61,7 @@ def main() -> None:
             trainer.step()
         py.disable()
 
-    print(f"{args.env}, N={args.agents}, torch threads {torch.get_num_threads()}: "
+    print(f"{args.env}, N={args.agents}, torch threads {args.threads}: "
           f"{rate:,.0f} agent-steps/s, {1e6 * args.agents / rate:,.0f} us per lockstep step\n")
     print("torch ops by self CPU time (torch.profiler):")
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=args.rows))

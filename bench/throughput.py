@@ -5,8 +5,9 @@
 What one agent-step is, for both: env step + ε-greedy act + (ours: MSR) + replay store + one
 gradient step on a minibatch of 32 (train_freq 1, gradient_steps 1), with the same layer
 sizes, γ, learning rate, buffer size and learning_starts. Both run with the same number of
-torch threads. After a warm-up (past learning_starts, so every timed step trains) each
-setting is timed several times; the table reports the median. The machine's float32 matmul
+torch threads. After a warm-up (past learning_starts, so every timed step trains, and past
+the ε decay, so every step also runs the greedy forward: the steady state of most of a run)
+each setting is timed several times; the table reports the median. The machine's float32 matmul
 peak (a large `torch.mm`) and the model's FLOPs per agent-step give the share of that peak
 the trainer reaches. The last line printed is one JSON object with every figure.
 """
@@ -35,14 +36,15 @@ LEARNING_STARTS = 500
 
 def config(env: str, n: int) -> Config:
     return Config.for_env(env, seeds=tuple(range(n)), episodes=10**9, hidden=HIDDEN[env], msr=True,
-                          learning_starts=LEARNING_STARTS, checkpoint_every=0, threads=THREADS)
+                          learning_starts=LEARNING_STARTS, eps_decay_steps=LEARNING_STARTS, checkpoint_every=0,
+                          threads=THREADS)
 
 
 def time_ours(env: str, n: int, steps: int, repeats: int) -> list[float]:
     """Agent-steps/s of `repeats` timed blocks of `steps` lockstep steps, N agents."""
     trainer = Trainer(config(env, n))
     rates = []
-    with torch_settings(THREADS or trainer.threads):  # what Trainer.run uses
+    with torch_settings(trainer.config.threads):  # what Trainer.run uses
         while trainer.global_step < LEARNING_STARTS + 200:  # warm-up: every timed step trains
             trainer.step()
         for _ in range(repeats):
@@ -62,7 +64,7 @@ def time_sb3(env: str, steps: int, repeats: int, threads: int) -> list[float]:
     model = DQN("MlpPolicy", gym.make(ENV_IDS[env]), learning_rate=c.lr, buffer_size=c.buffer_size,
                 learning_starts=LEARNING_STARTS, batch_size=c.batch_size, gamma=c.gamma, train_freq=1,
                 gradient_steps=1, target_update_interval=c.target_update_interval,
-                exploration_initial_eps=c.eps_start, exploration_final_eps=c.eps_end,
+                exploration_initial_eps=c.eps_start, exploration_final_eps=c.eps_end, exploration_fraction=1e-3,
                 policy_kwargs={"net_arch": list(c.hidden)}, device="cpu", seed=0, verbose=0)
     torch.set_num_threads(threads)
     model.learn(LEARNING_STARTS + 200)
@@ -101,9 +103,7 @@ def main() -> None:
     global THREADS  # noqa: PLW0603
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short timings (under 3 minutes)")
-    parser.add_argument("--threads", type=int, default=0,
-                        help="torch threads for our trainer (default 0: the trainer's own choice, "
-                             "1 below 8 agents, else 2); SB3 gets 1 (its best here)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads for our trainer (default 1)")
     parser.add_argument("--no-peer", action="store_true", help="skip Stable-Baselines3")
     args = parser.parse_args()
     THREADS = args.threads
@@ -116,7 +116,7 @@ def main() -> None:
         if env not in peer and not args.no_peer:  # SB3 at its best thread count
             peer[env] = max((statistics.median(time_sb3(env, steps, repeats, t)), t) for t in peaks)
         trainer = Trainer(config(env, n))
-        threads = THREADS or trainer.threads
+        threads = trainer.config.threads
         ours = statistics.median(time_ours(env, n, steps if n > 1 else 2 * steps, repeats))
         flops = flops_per_agent_step(env, trainer.obs_dim, trainer.n_actions)
         sb3, sb3_threads = peer.get(env, (None, None))
@@ -139,7 +139,7 @@ def main() -> None:
     print(json.dumps({"machine": machine, "matmul_peak_gflops": {str(t): round(p, 1) for t, p in peaks.items()},
                       "steps": steps, "repeats": repeats, "results": results}))
 
-THREADS = 0
+THREADS = 1
 
 if __name__ == "__main__":
     main()

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from torch.optim.adam import adam as functional_adam
 
 from .networks import QNetwork
 
-__all__ = ["ALGOS", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "Adam", "DQN", "linear_epsilon", "td_target"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
@@ -44,6 +45,38 @@ def td_target(reward, terminated, next_q_target, gamma: float, next_q_online=Non
     return reward + gamma * (1.0 - terminated) * next_v
 
 
+class Adam:
+    """Adam (no weight decay) on one flat tensor holding every agent's every weight.
+
+    It calls torch's functional Adam, `torch.optim.adam.adam`: the kernels of
+    `torch.optim.Adam` without its per-step Python bookkeeping, which costs more than a fused
+    update of a small network. Adam is elementwise, so this is N independent optimizers.
+
+    Args:
+        param, grad: the flat weights and their gradient (same shape).
+        lr: learning rate. fused: one fused kernel (fast) or the foreach kernels (the exact
+            rounding of a per-layer `torch.optim.Adam(foreach=True)`).
+    """
+
+    def __init__(self, param: torch.Tensor, grad: torch.Tensor, lr: float, fused: bool = True,
+                 betas=(0.9, 0.999), eps: float = 1e-8):
+        self.param, self.grad, self.lr, self.fused, self.betas, self.eps = param, grad, lr, fused, betas, eps
+        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
+        self.steps = torch.zeros(())  # float32, as torch.optim.Adam keeps it
+
+    def step(self) -> None:
+        functional_adam([self.param], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.steps],
+                        foreach=not self.fused, fused=self.fused, amsgrad=False, beta1=self.betas[0],
+                        beta2=self.betas[1], lr=self.lr, weight_decay=0.0, eps=self.eps, maximize=False)
+
+    def state_dict(self) -> dict:
+        return {"exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone(), "steps": self.steps.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("exp_avg", "exp_avg_sq", "steps"):
+            getattr(self, name).copy_(state[name])
+
+
 class DQN:
     """Online and target Q-networks of N agents, their optimizer and the update step.
 
@@ -72,11 +105,7 @@ class DQN:
         self.q_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network.copy_from(self.q_network)
-        # One Adam over one flat tensor holding every agent's every weight. Adam is elementwise,
-        # so this is N independent optimizers, stepped with a single kernel call.
-        self.param = torch.nn.Parameter(self.q_network.flat, requires_grad=False)
-        self.param.grad = self.q_network.grad_flat
-        self.optimizer = torch.optim.Adam([self.param], lr=lr, fused=fused_adam, foreach=not fused_adam)
+        self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
 
     @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:

@@ -90,8 +90,8 @@ class Config:
     """keyword arguments for the environment's constructor"""
     checkpoint_every: int = 20_000
     """write a resumable checkpoint every this many global steps (needs out_dir; 0: never)"""
-    threads: int = 0
-    """torch CPU threads while training; 0: automatic, 1 below 8 agents (fastest for small batches), else 2"""
+    threads: int = 1
+    """torch CPU threads while training (1 is fastest for these small networks, see bench/)"""
 
     def __post_init__(self):
         self.seeds = _tuple_of(self.seeds, "seeds", int)
@@ -120,7 +120,7 @@ class Config:
              "distinct values (as printed with 6 significant digits)")
         need(len(self.hidden) > 0 and min(self.hidden) > 0, "hidden", "one or more widths > 0")
         for name, low in (("episodes", 1), ("batch_size", 1), ("buffer_size", 1), ("train_freq", 1),
-                          ("target_update_interval", 1), ("threads", 0), ("learning_starts", 0),
+                          ("target_update_interval", 1), ("threads", 1), ("learning_starts", 0),
                           ("eps_decay_steps", 0), ("checkpoint_every", 0)):
             need(_is_int(getattr(self, name)) and getattr(self, name) >= low, name, f"an integer >= {low}")
         need(self.batch_size <= min(self.buffer_size, 2**20), "batch_size", "at most buffer_size (and 2**20)")
@@ -226,7 +226,6 @@ class Trainer:
                            c.sigma)
         self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim, msr)
         self.rand = AgentRandom(seeds)
-        self.threads = c.threads or (1 if n < 8 else min(2, os.cpu_count() or 1))
         self.obs = self.env.reset(seeds)
         self.global_step = 0
         self.episode_count = np.zeros(n, np.int64)
@@ -320,7 +319,7 @@ class Trainer:
         bar = tqdm(total=total, initial=int(np.minimum(self.episode_count, c.episodes).sum()),
                    desc=f"{c.env} {c.algo} x{self.n_agents}", unit="ep", disable=not progress)
         try:
-            with torch_settings(self.threads):
+            with torch_settings(c.threads):
                 while not self.done:
                     n_rows = len(self.rows)
                     finished = self.step()
@@ -336,7 +335,7 @@ class Trainer:
         return self.table()
 
 
-_TRAINER_STATE = ("specs", "n_agents", "threads", "env", "obs_dim", "n_actions", "buffer", "rand", "obs", "global_step",
+_TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "buffer", "rand", "obs", "global_step",
                   "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows")
 """Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
 

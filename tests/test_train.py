@@ -99,7 +99,7 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     ({"eta": (0.0,)}, "eta"), ({"eta": (float("nan"),)}, "eta"), ({"gamma": 1.5}, "gamma"),
     ({"seeds": ()}, "seeds"), ({"lr": -1.0}, "lr"), ({"sigma": 0.0}, "sigma"),
     ({"batch_size": 64, "buffer_size": 32}, "batch_size"), ({"buffer_size": 2.5}, "buffer_size"),
-    ({"eta": "25"}, "eta"), ({"threads": -1}, "threads"), ({"env_kwargs": [1]}, "env_kwargs"),
+    ({"eta": "25"}, "eta"), ({"threads": 0}, "threads"), ({"env_kwargs": [1]}, "env_kwargs"),
 ])
 def test_bad_config_names_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=f"^{name} must be"):
