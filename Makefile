@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test venv clean
+.PHONY: lab test bench venv clean
 
 venv: $(STAMP)
 
@@ -25,6 +25,11 @@ lab: $(STAMP)
 # NBVAL_CHECK_OUTPUT are compared).
 test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
+
+# Throughput against Stable-Baselines3 (installs the peer into the venv); BENCH_ARGS=--quick for a short run.
+bench: $(STAMP)
+	$(PY) -m pip install --quiet -r bench/requirements.txt
+	$(PY) bench/throughput.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
