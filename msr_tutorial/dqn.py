@@ -110,8 +110,12 @@ class DQN:
     @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a; θ) per agent: obs [n_agents, obs_dim] → actions [n_agents] int64."""
-        q = self.q_network(torch.from_numpy(obs).unsqueeze(1))
-        return q.squeeze(1).argmax(dim=-1).numpy()
+        return self.q_values(obs).argmax(axis=-1)
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q(s, ·; θ) per agent: obs [n_agents, obs_dim] → [n_agents, n_actions] float32."""
+        return self.q_network(torch.from_numpy(obs).unsqueeze(1)).squeeze(1).numpy()
 
     @torch.no_grad()
     def update(self, obs, action, reward, next_obs, terminated) -> np.ndarray:

@@ -113,3 +113,12 @@ class QNetwork:
     def agent_params(self, i: int) -> list[torch.Tensor]:
         """Agent i's parameters (copies), [W_0, b_0, W_1, b_1, ...] without the agent axis."""
         return [p[i].clone() for p in self._views(self.flat)]
+
+    def set_agent_params(self, i: int, params: list[torch.Tensor]) -> None:
+        """Overwrite agent i's parameters with `params` (as returned by `agent_params`)."""
+        views = self._views(self.flat)
+        if len(params) != len(views) or any(p.shape != v.shape[1:] for p, v in zip(params, views)):
+            raise ValueError(f"params do not fit this network: shapes {[tuple(p.shape) for p in params]}, "
+                             f"expected {[tuple(v.shape[1:]) for v in views]}")
+        for v, p in zip(views, params):
+            v[i].copy_(p)

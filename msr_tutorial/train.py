@@ -35,7 +35,8 @@ from .records import COLUMNS, atomic_write_bytes, write_records
 from .replay import ReplayBuffer
 from .rng import AgentRandom
 
-__all__ = ["Config", "PRESETS", "Trainer", "torch_settings", "train", "agent_name", "field_docs"]
+__all__ = ["Config", "PRESETS", "Trainer", "torch_settings", "train", "agent_name", "field_docs", "save_models",
+           "load_model"]
 
 
 @dataclass
@@ -232,6 +233,7 @@ class Trainer:
         self._reset_accumulators(np.ones(n, bool))
         self.successes: list[list[bool]] = [[] for _ in range(n)]
         self.rows: list[tuple] = []
+        self.final_params: dict[int, list[torch.Tensor]] = {}  # weights when the agent finished
 
     def _reset_accumulators(self, mask):
         n = self.n_agents
@@ -283,6 +285,8 @@ class Trainer:
             if self.episode_count[i] >= self.config.episodes:
                 continue
             self.episode_count[i] += 1
+            if self.episode_count[i] == self.config.episodes:
+                self.final_params[i] = self.dqn.q_network.agent_params(i)
             hist = self.successes[i]
             hist.append(bool(success[i]))
             s = self.specs[i]
@@ -336,7 +340,8 @@ class Trainer:
 
 
 _TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "buffer", "rand", "obs", "global_step",
-                  "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows")
+                  "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows",
+                  "final_params")
 """Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
 
 
@@ -365,6 +370,48 @@ def _load_checkpoint(path: Path, config: Config) -> Trainer:
     return trainer
 
 
+MODEL_FORMAT = "msr_tutorial.model/1"
+
+
+def save_models(trainer: Trainer, directory: str | os.PathLike) -> list[Path]:
+    """Save each agent's Q-network (as it was when it finished its episodes) to DIR/<agent>.pt.
+
+    A file holds the run's config, the agent's spec and its weights: a few hundred KB at most.
+    """
+    directory = Path(directory)
+    _check_writable(directory)
+    paths = []
+    for i, spec in enumerate(trainer.specs):
+        params = trainer.final_params.get(i) or trainer.dqn.q_network.agent_params(i)
+        buf = io.BytesIO()
+        torch.save({"format": MODEL_FORMAT, "config": dataclasses.asdict(trainer.config), "agent": spec,
+                    "obs_dim": trainer.obs_dim, "n_actions": trainer.n_actions,
+                    "episodes": int(trainer.episode_count[i]), "params": params}, buf)
+        paths.append(directory / f"{spec['agent']}.pt")
+        atomic_write_bytes(paths[-1], buf.getvalue())
+    return paths
+
+
+def load_model(path: str | os.PathLike):
+    """Load a model saved by `save_models`: returns (DQN with one agent, agent spec, Config)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no model file at {path}: train with --save-model to make one")
+    try:
+        state = torch.load(path, weights_only=False)
+    except Exception as e:  # not a torch file at all
+        raise ValueError(f"{path} is not a model saved by msr_tutorial: {e}") from None
+    if not isinstance(state, dict) or state.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path} is not a model saved by msr_tutorial (format {MODEL_FORMAT})")
+    config = Config(**state["config"])
+    spec = state["agent"]
+    dqn = DQN(config.algo, [spec["seed"]], state["obs_dim"], state["n_actions"], config.hidden, config.lr,
+              config.gamma, config.loss, config.max_grad_norm, config.fused_adam)
+    dqn.q_network.set_agent_params(0, state["params"])
+    dqn.sync_target()
+    return dqn, spec, config
+
+
 def _check_writable(out: Path) -> None:
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -376,16 +423,24 @@ def _check_writable(out: Path) -> None:
 
 
 def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool = False,
-          callbacks=(), progress: bool = True, command: str | None = None) -> dict:
+          callbacks=(), progress: bool = True, command: str | None = None,
+          model_dir: str | os.PathLike | None = None) -> dict:
     """Train the config's agents in one batch; return the record table (dict of columns).
 
     With `out_dir`: writes `config.json` (with `command`, the line that made it, if given),
     `records.csv` at every checkpoint and at the end, and `checkpoint.pt` every
     `config.checkpoint_every` global steps (removed when the run completes). `resume=True`
     continues from `checkpoint.pt` if there is one; a finished run is not retrained.
+    With `model_dir`, each agent's final Q-network is saved there (`save_models`).
     """
+    if model_dir is not None:
+        _check_writable(Path(model_dir))
     if out_dir is None:
-        return Trainer(config).run(callbacks, progress)
+        trainer = Trainer(config)
+        table = trainer.run(callbacks, progress)
+        if model_dir is not None:
+            save_models(trainer, model_dir)
+        return table
     out = Path(out_dir)
     _check_writable(out)
     ckpt, records_path, config_path = out / "checkpoint.pt", out / "records.csv", out / "config.json"
@@ -413,6 +468,8 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         write_records(records_path, t.table())
 
     table = trainer.run(callbacks, progress, checkpoint)
+    if model_dir is not None:
+        save_models(trainer, model_dir)
     write_records(records_path, table)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": True}, indent=2).encode())
     ckpt.unlink(missing_ok=True)

@@ -277,6 +277,11 @@ class BatchedGridMaze:
         self._pos = np.tile(self.maze.start, (self.n_envs, 1))  # [n, 2] int64
         self._elapsed = np.zeros(self.n_envs, dtype=np.int64)
 
+    @property
+    def positions(self) -> np.ndarray:
+        """The agents' cells (row, col), [n, 2] int64 (a copy): what a rollout scene draws."""
+        return self._pos.copy()
+
     def reset(self, seeds: Sequence[int | None] | None = None) -> np.ndarray:
         """Reset every env; `seeds[i]` reseeds env i (None keeps its generator). Returns obs [n, 2]."""
         seeds = [None] * self.n_envs if seeds is None else list(seeds)
