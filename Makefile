@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench venv clean
+.PHONY: lab test bench data venv clean
 
 venv: $(STAMP)
 
@@ -25,6 +25,15 @@ lab: $(STAMP)
 # NBVAL_CHECK_OUTPUT are compared).
 test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
+
+# data/: every file there is made by one of these commands (see README, "How data/ was made").
+data: data/recordings/maze_dqn_msr.rrd
+
+data/recordings/maze_dqn_msr.rrd: | $(STAMP)
+	mkdir -p data/recordings data/models data/runs
+	rm -rf data/runs/maze_dqn_msr
+	$(PY) -m msr_tutorial train --env maze --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 500 \
+		--record $@ --record-every 100 --save-model data/models/maze_dqn_msr --out data/runs/maze_dqn_msr
 
 # Throughput against Stable-Baselines3 (installs the peer into the venv); BENCH_ARGS=--quick for a short run.
 bench: $(STAMP)

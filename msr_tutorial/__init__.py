@@ -7,12 +7,25 @@
 Importing the package registers `msr_tutorial/GridMaze-v0` with Gymnasium.
 """
 
+from pathlib import Path
+
 from . import envs
 from .metrics import average_reward, convergence_episode, hit_rate, summarize
 from .msr import magnify, msr_reward
 from .records import read_records, select, write_records
 from .train import Config, train
 
-__all__ = ["envs", "magnify", "msr_reward", "Config", "train", "read_records", "write_records", "select",
+__all__ = ["envs", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records", "select",
            "hit_rate", "convergence_episode", "average_reward", "summarize"]
 __version__ = "0.1.0"
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def data_path(*parts: str) -> Path:
+    """A file under the repository's data/ folder; a clear error if it has not been made."""
+    path = DATA.joinpath(*parts)
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: make it with the command listed in the README, "
+                                f"'How data/ was made' (e.g. `make data`)")
+    return path

@@ -12,6 +12,7 @@ import json
 import shlex
 import sys
 
+from .envs import ENV_IDS
 from .train import PRESETS, Config, field_docs, train
 
 
@@ -87,25 +88,84 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: config.json, records.csv, checkpoint.pt")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--record", metavar="FILE.rrd", help="write a rerun recording: training scalars and greedy rollouts")
+    p.add_argument("--record-every", type=int, default=100, metavar="K",
+                   help="episodes between recorded greedy rollouts (default: 100)")
+    p.add_argument("--save-model", nargs="?", const="", metavar="DIR",
+                   help="save each agent's final Q-network, one small file each, to DIR (default: OUT/models)")
+
+    r = sub.add_parser("record", help="record greedy rollouts of a saved model into a .rrd file",
+                       description="Record greedy (ε = 0) rollouts of a model saved by `train --save-model`.")
+    r.add_argument("--env", default="maze", help="environment (must match the model's; default: maze)")
+    r.add_argument("--model", required=True, help="a model file saved by train --save-model")
+    r.add_argument("--episodes", type=int, default=5, help="rollouts to record (default: 5)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the first rollout's env (default: 0)")
+    r.add_argument("--out", required=True, metavar="FILE.rrd", help="the recording to write")
+
+    v = sub.add_parser("replay", help="open a recording in the rerun viewer")
+    v.add_argument("file", metavar="FILE.rrd", help="a recording (.rrd)")
+    v.add_argument("--web", action="store_true", help="serve the web viewer instead of the desktop one")
     return parser
+
+
+def _train(args: dict, argv) -> int:
+    out, resume, quiet = args.pop("out"), args.pop("resume"), args.pop("no_progress")
+    record, every, save_model = args.pop("record"), args.pop("record_every"), args.pop("save_model")
+    config = Config.for_env(args.pop("env", "maze"), **args)
+    callbacks, recorder = [], None
+    if record:
+        from .record import Recorder
+        recorder = Recorder(record, every=every)
+        callbacks.append(recorder)
+    model_dir = None if save_model is None else (save_model or f"{out}/models")
+    table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
+                  command="python -m msr_tutorial " + shlex.join(argv))
+    print(f"wrote {len(table['agent'])} rows for {len(set(table['agent']))} agents to {out}/records.csv")
+    if recorder is not None:
+        path = recorder.close(table)
+        print(f"wrote {path}" if path else "the run was already complete: no recording written")
+    if model_dir is not None:
+        print(f"saved models to {model_dir}/")
+    return 0
+
+
+def _record(args: dict) -> int:
+    from .record import record_model
+    from .train import load_model
+
+    _, _, config = load_model(args["model"])
+    if config.env != args["env"] and ENV_IDS.get(args["env"]) != config.env:
+        raise ValueError(f"env {args['env']!r} does not match the model's env {config.env!r}")
+    print(f"wrote {record_model(args['model'], args['out'], args['episodes'], args['seed'])}")
+    return 0
+
+
+def _replay(args: dict) -> int:
+    import subprocess
+    from pathlib import Path
+
+    path = Path(args["file"])
+    if not path.is_file():
+        raise FileNotFoundError(f"no recording at {path}")
+    cmd = [sys.executable, "-m", "rerun", *(["--serve-web"] if args["web"] else []), str(path)]
+    return subprocess.call(cmd)
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = vars(parser.parse_args(argv))
-    command, out, resume, quiet = args.pop("command"), args.pop("out"), args.pop("resume"), args.pop("no_progress")
+    command = args.pop("command")
     try:
-        config = Config.for_env(args.pop("env", "maze"), **args)
         if command == "train":
-            table = train(config, out, resume=resume, progress=not quiet,
-                          command="python -m msr_tutorial " + shlex.join(argv))
+            return _train(args, argv)
+        if command == "record":
+            return _record(args)
+        return _replay(args)
     except (ValueError, FileNotFoundError) as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     except KeyboardInterrupt:
-        parser.exit(130, f"\ninterrupted; continue with the same command plus --resume\n")
-    print(f"wrote {len(table['agent'])} rows for {len(set(table['agent']))} agents to {out}/records.csv")
-    return 0
+        parser.exit(130, "\ninterrupted; continue with the same command plus --resume\n")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["group_label", "seed_matrix", "plot_curves"]
+__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout"]
 
 
 def group_label(algo: str, msr: bool, eta: float) -> str:
@@ -49,3 +49,38 @@ def plot_curves(table: dict, column: str = "hit_rate", ax=None, smooth: int = 1,
     ax.set_ylabel((ylabel or column.replace("_", " ")) + (f" (mean of {smooth})" if smooth > 1 else ""))
     ax.legend()
     return ax
+
+
+def plot_rollout(env, rollout: dict, axes=None, title: str = ""):
+    """A static picture of one maze rollout: the path on the maze, and its raw vs MSR rewards.
+
+    `env`: a `GridMaze` (for the layout); `rollout`: a dict as from
+    `record.rollouts_from_recording` (positions [T + 1, 2], raw, msr, saltation [T]).
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
+    maze = env.unwrapped.maze
+    h, w = maze.shape
+    ax = axes[0]
+    ax.imshow(np.where(maze.obstacle, 0.0, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0))
+    ax.set_xticks(range(w + 1), minor=True)
+    ax.set_yticks(range(h + 1), minor=True)
+    ax.grid(which="minor", color="0.8", linewidth=0.5)
+    ax.tick_params(which="both", length=0, labelbottom=False, labelleft=False)
+    p = rollout["positions"] + 0.5
+    ax.plot(p[:, 1], p[:, 0], "-", color="tab:red", linewidth=2)
+    ax.plot(p[0, 1], p[0, 0], "s", color="tab:red", markersize=10, label="start")
+    ax.plot(maze.goal[1] + 0.5, maze.goal[0] + 0.5, "o", color="green", markersize=14, label="goal")
+    ax.set_title(title or f"greedy rollout after {rollout['episode']} episodes")
+    ax = axes[1]
+    steps = np.arange(1, len(rollout["raw"]) + 1)
+    ax.plot(steps, rollout["raw"], ".-", label="raw reward (env)")
+    ax.plot(steps, rollout["msr"], ".--", label="MSR reward (what replay stores)")
+    s = rollout["saltation"]
+    ax.plot(steps[s], rollout["msr"][s], "o", mfc="none", color="tab:red", markersize=10, label="saltation")
+    ax.set_xlabel("step")
+    ax.set_ylabel("reward")
+    ax.legend()
+    return axes
