@@ -8,7 +8,7 @@ import pytest
 
 from msr_tutorial import Config, msr_reward, select
 from msr_tutorial.envs.maze import GridMaze
-from msr_tutorial.record import Recorder, greedy_rollouts, read_recording, record_model
+from msr_tutorial.record import Recorder, greedy_rollouts, make_blueprint, read_recording, record_model
 from msr_tutorial.train import Trainer, save_models
 
 CONFIG = Config(seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100, buffer_size=2000,
@@ -36,8 +36,21 @@ def run(tmp_path_factory):
     return trainer, table, read_recording(path), recorder
 
 
+def blueprint_origins(item) -> list[str]:
+    """The `origin` of every view in a blueprint (containers walked recursively)."""
+    if hasattr(item, "root_container"):
+        item = item.root_container
+    if hasattr(item, "origin"):
+        return [str(item.origin)]
+    return [o for child in item.contents for o in blueprint_origins(child)]
+
+
 def test_blueprint_entities_exist(run):
     _, _, entities, recorder = run
+    origins = blueprint_origins(make_blueprint("dqn_s0"))
+    assert len(origins) == 5
+    for origin in origins:
+        assert any(e.startswith("/" + origin.strip("/")) for e in entities), origin
     assert [recorder.trainer.specs[i]["agent"] for i in recorder.agents] == ["dqn_s0", "dqn_msr2_s0"]
     for agent in ("dqn_s0", "dqn_msr2_s0"):
         for leaf in ("scene/cells", "scene/goal", "scene/agent", "scene/path", "reward/raw", "reward/msr", "q_values"):
