@@ -27,7 +27,13 @@ test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
-data: data/recordings/maze_dqn_msr.rrd
+data: data/recordings/maze_dqn_msr.rrd data/maze_eta_sweep/records.csv
+
+# Fig. 3 and Fig. 6: DQN on the maze without MSR and with η = 0.5, 1, 2, 4, 8; 10 seeds; one batch.
+data/maze_eta_sweep/records.csv: | $(STAMP)
+	rm -rf data/maze_eta_sweep
+	$(PY) -m msr_tutorial train --env maze --algo dqn --msr --eta 0.5,1,2,4,8 --baseline --seeds 0-9 \
+		--episodes 600 --no-progress --out data/maze_eta_sweep
 
 data/recordings/maze_dqn_msr.rrd: | $(STAMP)
 	mkdir -p data/recordings data/models data/runs

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci"]
+__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci",
+           "convergence_by_group"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
@@ -64,3 +65,16 @@ def summarize(values) -> dict:
     return {"n": len(vals), "n_censored": len(values) - len(vals),
             "mean": float(np.mean(vals)) if vals else float("nan"), "iqm": iqm(vals),
             "ci_low": low, "ci_high": high}
+
+
+def convergence_by_group(table: dict, threshold: float = 0.8) -> dict[str, dict[int, int | None]]:
+    """{setting label: {seed: E_c or None}} from a record table's recorded hit rates."""
+    from .records import groups, select
+
+    out = {}
+    for label, agents in groups(table).items():
+        out[label] = {}
+        for agent in agents:
+            rows = select(table, agent=agent)
+            out[label][int(rows["seed"][0])] = convergence_episode(rows["hit_rate"], threshold)
+    return out

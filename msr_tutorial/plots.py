@@ -4,25 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from .records import group_label, groups
+
 __all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout"]
 
 
-def group_label(algo: str, msr: bool, eta: float) -> str:
-    """'DQN', 'DQN + MSR (η=2)', 'Double DQN + MSR (η=0.5)', ..."""
-    name = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}.get(algo, algo)
-    return f"{name} + MSR (η={eta:g})" if msr else name
-
-
 def seed_matrix(table: dict, column: str) -> dict[str, np.ndarray]:
-    """{group label: values [n_seeds, n_episodes]} for one column of the table (groups in table order)."""
-    out: dict[str, list] = {}
-    for agent in dict.fromkeys(table["agent"]):
-        m = table["agent"] == agent
-        i = np.flatnonzero(m)[0]
-        label = group_label(str(table["algo"][i]), bool(table["msr"][i]), float(table["eta"][i]))
-        out.setdefault(label, []).append(table[column][m])
-    n = {k: min(len(v) for v in vs) for k, vs in out.items()}
-    return {k: np.stack([v[: n[k]] for v in vs]).astype(float) for k, vs in out.items()}
+    """{setting label: values [n_seeds, n_episodes]} for one column of the table (groups in table order)."""
+    out = {}
+    for label, agents in groups(table).items():
+        vals = [table[column][table["agent"] == a] for a in agents]
+        n = min(len(v) for v in vals)
+        out[label] = np.stack([v[:n] for v in vals]).astype(float)
+    return out
 
 
 def plot_curves(table: dict, column: str = "hit_rate", ax=None, smooth: int = 1, n_boot: int = 2000,

@@ -169,25 +169,29 @@ def log_training(rec, table: dict) -> None:
             rec.send_columns(f"agents/{agent}/{entity}", indexes=idx, columns=rr.Scalars.columns(scalars=cols[col]))
 
 
-def make_blueprint(agent: str):
-    """Default layout: the rollout scene beside its reward series and Q-values, training charts below."""
+def make_blueprint(agent: str, agents: list[str] | None = None):
+    """Default layout. Tab "rollouts": `agent`'s rollout scene beside its raw vs MSR reward series
+    and Q-values, on the `frame` timeline (opened first). Tab "training", when `agents` are
+    given: their episodic return and hit rate, which live on the `episode` timeline."""
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.Spatial2DView(origin=f"rollouts/{agent}/scene", name="rollout"),
-                rrb.Vertical(rrb.TimeSeriesView(origin=f"rollouts/{agent}/reward", name="reward: raw vs MSR"),
-                             rrb.BarChartView(origin=f"rollouts/{agent}/q_values", name="Q(s, ·)")),
-            ),
-            rrb.Horizontal(rrb.TimeSeriesView(origin="agents", contents="agents/*/charts/episodic_return",
-                                              name="episodic return (raw)"),
-                           rrb.TimeSeriesView(origin="agents", contents="agents/*/charts/hit_rate",
-                                              name="hit rate")),
-            row_shares=[3, 2],
-        ),
-        collapse_panels=True,
+    base = f"rollouts/{agent}"
+    rollouts = rrb.Horizontal(
+        rrb.Spatial2DView(origin=f"{base}/scene", name=f"rollout: {agent}"),
+        rrb.Vertical(rrb.TimeSeriesView(origin=f"{base}/reward", name="reward: raw vs MSR"),
+                     rrb.BarChartView(origin=f"{base}/q_values", name="Q(s, ·)")),
+        name="rollouts (timeline: frame)",
     )
+    tabs = [rollouts]
+    if agents:
+        tabs.append(rrb.Vertical(
+            *[rrb.TimeSeriesView(origin="agents", contents=[f"/agents/{a}/charts/{chart}" for a in agents],
+                                 name=title)
+              for chart, title in (("episodic_return", "episodic return (raw)"), ("hit_rate", "hit rate"))],
+            name="training (timeline: episode)",
+        ))
+    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline="frame", state="expanded"),
+                         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"))
 
 
 def check_recording_path(path: str | os.PathLike) -> Path:
@@ -248,7 +252,8 @@ class Recorder:
             for i, s in enumerate(specs):
                 first.setdefault((s["msr"], s["eta"] if s["msr"] else None), i)
             self.agents = list(first.values())
-        self.file = _RecordingFile(self.path, make_blueprint(specs[self.agents[0]]["agent"]))
+        shown = next((i for i in self.agents if specs[i]["msr"]), self.agents[0])  # an MSR agent if any
+        self.file = _RecordingFile(self.path, make_blueprint(specs[shown]["agent"], [s["agent"] for s in specs]))
         maze = make_maze(**trainer.config.env_kwargs)
         for i in self.agents:
             log_maze_static(self.file.rec, maze, specs[i]["agent"])

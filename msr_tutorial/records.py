@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "atomic_write_bytes", "read_records", "write_records", "select"]
+__all__ = ["COLUMNS", "atomic_write_bytes", "read_records", "write_records", "select", "group_label", "groups"]
 
 COLUMNS = {
     "agent": str,            # e.g. "dqn_msr2_s3": algo, MSR setting, seed
@@ -96,3 +96,19 @@ def select(table: dict, **where) -> dict:
     for col, val in where.items():
         mask &= table[col] == val
     return {c: v[mask] for c, v in table.items()}
+
+
+def group_label(algo: str, msr: bool, eta: float) -> str:
+    """'DQN', 'DQN + MSR (η=2)', 'Double DQN + MSR (η=0.5)', ...: one label per setting."""
+    name = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}.get(algo, algo)
+    return f"{name} + MSR (η={eta:g})" if msr else name
+
+
+def groups(table: dict) -> dict[str, list[str]]:
+    """{setting label: [agent, ...]} in table order (one agent per seed)."""
+    out: dict[str, list[str]] = {}
+    for agent in dict.fromkeys(table["agent"]):
+        i = int(np.flatnonzero(table["agent"] == agent)[0])
+        label = group_label(str(table["algo"][i]), bool(table["msr"][i]), float(table["eta"][i]))
+        out.setdefault(label, []).append(str(agent))
+    return out

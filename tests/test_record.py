@@ -47,10 +47,13 @@ def blueprint_origins(item) -> list[str]:
 
 def test_blueprint_entities_exist(run):
     _, _, entities, recorder = run
-    origins = blueprint_origins(make_blueprint("dqn_s0"))
+    bp = make_blueprint("dqn_msr2_s0", ["dqn_s0", "dqn_s1", "dqn_msr2_s0", "dqn_msr2_s1"])
+    origins = blueprint_origins(bp)
     assert len(origins) == 5
     for origin in origins:
         assert any(e.startswith("/" + origin.strip("/")) for e in entities), origin
+    contents = [c for view in bp.root_container.contents[1].contents for c in view.contents]
+    assert len(contents) == 8 and all(c in entities for c in contents)  # explicit paths: no wildcards
     assert [recorder.trainer.specs[i]["agent"] for i in recorder.agents] == ["dqn_s0", "dqn_msr2_s0"]
     for agent in ("dqn_s0", "dqn_msr2_s0"):
         for leaf in ("scene/cells", "scene/goal", "scene/agent", "scene/path", "reward/raw", "reward/msr", "q_values"):

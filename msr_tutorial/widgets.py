@@ -1,0 +1,124 @@
+"""ipywidgets explorers for the notebooks: each is a pure drawing function plus a thin widget.
+
+The drawing functions (`draw_magnify`, `draw_sequence`) take an axes and the parameters, so
+they are testable and give the static pictures that GitHub shows; the widgets only wire
+sliders to them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .msr import MAX_GAIN, magnify, msr_reward
+from .plots import plot_curves
+
+__all__ = ["draw_magnify", "draw_sequence", "eta_explorer", "sequence_explorer", "curve_selector"]
+
+
+def draw_magnify(axes, eta: float, x_max: float = 20.0) -> None:
+    """Left: f(x) = arctan(x·π/2/η) (eq. 11) with the thresholds ±η, where MSR starts to act.
+    Right: the relative change MSR makes, (f(x) − λ), zero inside (−η, η), bounded by ±(π/2 − 1)."""
+    x = np.linspace(-x_max, x_max, 801)
+    f = magnify(x, eta)
+    lam = np.sign(x)
+    change = np.where(np.abs(x) > eta, f - lam, 0.0)
+    ax, ax2 = axes
+    ax.clear()
+    ax2.clear()
+    ax.plot(x, f, color="tab:blue", label=f"f(x), η = {eta:g}")
+    for s in (-1, 1):
+        ax.axvline(s * eta, color="tab:red", linestyle="--", linewidth=1)
+        ax.axhline(s * np.pi / 2, color="0.6", linestyle=":", linewidth=1)
+        ax.axhline(s * 1.0, color="0.8", linewidth=1)
+    ax.set(xlabel="x = ρ + λ", ylabel="f(x)", ylim=(-1.8, 1.8), title="eq. 11 with the thresholds ±η (red)")
+    ax.legend(loc="upper left")
+    ax2.plot(x, change, color="tab:orange")
+    ax2.fill_between(x, -MAX_GAIN, MAX_GAIN, color="0.9", label="bound ±(π/2 − 1)")
+    ax2.set(xlabel="x = ρ + λ", ylabel="(r* − r') / |r'|", ylim=(-0.65, 0.65),
+            title="relative change of the stored reward")
+    ax2.legend(loc="upper left")
+
+
+def draw_sequence(ax, rewards: np.ndarray, eta: float, title: str = "") -> int:
+    """A raw reward sequence (one episode) and what MSR stores for it, saltations marked.
+
+    Returns the number of modified transitions.
+    """
+    rewards = np.asarray(rewards, dtype=float)
+    prev = np.r_[np.nan, rewards[:-1]]
+    stored, changed = msr_reward(rewards, prev, eta, return_mask=True)
+    steps = np.arange(1, len(rewards) + 1)
+    ax.clear()
+    ax.plot(steps, rewards, ".-", label="raw reward (env)")
+    ax.plot(steps, stored, ".--", label="MSR reward (stored in replay)")
+    up, down = changed & (rewards > prev), changed & (rewards < prev)
+    ax.plot(steps[up], stored[up], "^", color="tab:green", markersize=10, label="positive saltation")
+    ax.plot(steps[down], stored[down], "v", color="tab:red", markersize=10, label="negative saltation")
+    ax.set(xlabel="step", ylabel="reward", title=f"{title} η = {eta:g}: {int(changed.sum())} of {len(rewards)} "
+                                                 f"transitions modified")
+    ax.legend(loc="best")
+    return int(changed.sum())
+
+
+def _interactive(draw, fig, **controls):
+    """Redraw `fig` with `draw(**values)` whenever a control changes; controls above the figure."""
+    import ipywidgets as w
+    from IPython.display import display
+
+    out = w.Output()
+
+    def update(_change=None):
+        draw(**{name: c.value for name, c in controls.items()})
+        with out:
+            out.clear_output(wait=True)
+            display(fig)
+
+    for c in controls.values():
+        c.observe(update, names="value")
+    update()
+    return w.VBox([w.HBox(list(controls.values())), out])
+
+
+def eta_explorer(eta: float = 2.0):
+    """A slider over η that redraws `draw_magnify`."""
+    import ipywidgets as w
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    plt.close(fig)
+    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η")
+    return _interactive(lambda eta: draw_magnify(axes, eta), fig, eta=slider)
+
+
+def sequence_explorer(sequences: dict[str, np.ndarray], eta: float = 2.0):
+    """Pick a reward sequence and η; see what MSR stores and how many transitions it modifies."""
+    import ipywidgets as w
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    plt.close(fig)
+    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η")
+    pick = w.Dropdown(options=list(sequences), description="episode")
+    return _interactive(lambda eta, name: draw_sequence(ax, sequences[name], eta, name), fig, eta=slider, name=pick)
+
+
+def curve_selector(table: dict, column: str = "hit_rate", ylabel: str | None = None):
+    """Tick the groups (e.g. η values) whose mean curve and 95 % CI to draw."""
+    import ipywidgets as w
+    import matplotlib.pyplot as plt
+
+    from .records import groups
+
+    members = groups(table)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    plt.close(fig)
+    labels = list(members)
+    pick = w.SelectMultiple(options=labels, value=tuple(labels[:2]), description="groups", rows=len(labels))
+
+    def draw(groups):
+        ax.clear()
+        keep = np.isin(table["agent"], [a for g in groups for a in members[g]])
+        if keep.any():
+            plot_curves({c: v[keep] for c, v in table.items()}, column, ax=ax, ylabel=ylabel)
+
+    return _interactive(draw, fig, groups=pick)
