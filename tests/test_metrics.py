@@ -34,3 +34,13 @@ def test_summaries():
     s = summarize([300, 400, None, 500])
     assert s["n"] == 3 and s["n_censored"] == 1 and s["mean"] == 400
     assert np.isnan(summarize([None])["mean"])
+
+
+def test_convergence_by_group_on_a_tiny_table():
+    from msr_tutorial.metrics import convergence_by_group
+
+    n = 150
+    table = {"agent": np.repeat(["dqn_s0", "dqn_msr2_s0"], n), "algo": np.repeat(["dqn"], 2 * n),
+             "msr": np.repeat([False, True], n), "eta": np.repeat([np.nan, 2.0], n), "seed": np.zeros(2 * n, int),
+             "hit_rate": np.r_[np.linspace(0, 1, n), np.zeros(n)]}
+    assert convergence_by_group(table) == {"DQN": {0: 121}, "DQN + MSR (η=2)": {0: None}}  # 120/149 ≥ 0.8
