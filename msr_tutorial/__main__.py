@@ -98,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Record greedy (ε = 0) rollouts of a model saved by `train --save-model`.")
     r.add_argument("--env", default="maze", help="environment (must match the model's; default: maze)")
     r.add_argument("--model", required=True, help="a model file saved by train --save-model")
-    r.add_argument("--episodes", type=int, default=5, help="rollouts to record (default: 5)")
+    r.add_argument("--episodes", type=int, default=5,
+                   help="rollouts to record (default: 5; with the maze's fixed start cell a greedy policy repeats one episode)")
     r.add_argument("--seed", type=int, default=0, help="seed of the first rollout's env (default: 0)")
     r.add_argument("--out", required=True, metavar="FILE.rrd", help="the recording to write")
 
@@ -114,7 +115,8 @@ def _train(args: dict, argv) -> int:
     config = Config.for_env(args.pop("env", "maze"), **args)
     callbacks, recorder = [], None
     if record:
-        from .record import Recorder
+        from .record import Recorder, check_scene_env
+        check_scene_env(config.env)  # before any training: no scene, no recording
         recorder = Recorder(record, every=every)
         callbacks.append(recorder)
     model_dir = None if save_model is None else (save_model or f"{out}/models")

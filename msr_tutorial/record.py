@@ -28,7 +28,8 @@ import numpy as np
 from .msr import msr_reward
 
 __all__ = ["Rollout", "Recorder", "greedy_rollouts", "log_training", "log_rollout", "make_blueprint",
-           "record_model", "check_recording_path", "read_recording", "rollouts_from_recording", "show"]
+           "record_model", "check_recording_path", "check_scene_env", "read_recording", "rollouts_from_recording",
+           "show"]
 
 RAW, MSR_COLOR, MARK = [31, 119, 180], [255, 127, 14], [214, 39, 40]
 SCALARS = {  # entity under agents/<agent>/ → record table column (or derived)
@@ -75,14 +76,23 @@ class Rollout:
         return len(self.actions)
 
 
+SCENE_ENVS = ("maze", "msr_tutorial/GridMaze-v0")
+"""Envs with a rollout scene (the UAV and LunarLander issues add theirs)."""
+
+
+def check_scene_env(env: str) -> None:
+    if env not in SCENE_ENVS:
+        raise ValueError(f"env must be one of {SCENE_ENVS} to record rollouts (other envs add their scenes), "
+                         f"got {env!r}")
+
+
 def greedy_rollouts(dqn, agents: list[int], names: list[str], etas: list[float], env: str = "maze",
                     env_kwargs: dict | None = None, seed: int = 0, episode: int = 0) -> list[Rollout]:
     """Run one greedy episode (ε = 0) for each agent index in `agents`, all in one batch.
 
     Only the maze has a scene so far; its batched env gives the cells of the agents.
     """
-    if env not in ("maze", "msr_tutorial/GridMaze-v0"):
-        raise ValueError(f"env must be 'maze' for rollout scenes (other envs add theirs), got {env!r}")
+    check_scene_env(env)
     from .envs.maze import BatchedGridMaze
 
     n = len(agents)
@@ -115,9 +125,11 @@ def _agent_q(dqn, idx: np.ndarray, obs: np.ndarray) -> np.ndarray:
     return dqn.q_values(full)[idx]
 
 
-def log_maze_static(rec, maze, agent: str) -> None:
+def log_maze_static(rec, maze, agent: str, msr: bool = True, eta: float = 2.0) -> None:
     """The maze's fixed parts, once: the cells as an image (one pixel per cell, so cell (r, c)
-    covers [c, c+1] × [r, r+1]: white free, black obstacles), grid lines, the goal (green)."""
+    covers [c, c+1] × [r, r+1]: white free, black obstacles), grid lines, the goal (green); and
+    the series styles. For an agent without MSR (`msr=False`) the MSR series is labelled as what
+    MSR with `eta` would store: its replay stores the raw reward."""
     rr = _rr()
     h, w = maze.shape
     base = f"rollouts/{agent}/scene"
@@ -127,14 +139,20 @@ def log_maze_static(rec, maze, agent: str) -> None:
     rec.log(f"{base}/grid", rr.LineStrips2D(lines, colors=[200, 200, 200], radii=0.02), static=True)
     rec.log(f"{base}/goal", rr.Points2D([[maze.goal[1] + 0.5, maze.goal[0] + 0.5]], radii=0.4,
                                         colors=[0, 170, 0], labels="goal"), static=True)
-    for name, color, label in (("raw", RAW, "raw reward (env)"), ("msr", MSR_COLOR, "MSR reward (stored)")):
+    msr_label = f"MSR reward (stored, η={eta:g})" if msr else f"what MSR (η={eta:g}) would store"
+    for name, color, label in (("raw", RAW, "raw reward (env)"), ("msr", MSR_COLOR, msr_label)):
         rec.log(f"rollouts/{agent}/reward/{name}", rr.SeriesLines(colors=color, names=label), static=True)
     rec.log(f"rollouts/{agent}/reward/saltation", rr.SeriesPoints(colors=MARK, names="saltation (MSR changes it)",
                                                                   markers="circle", marker_sizes=6), static=True)
 
 
 def log_rollout(rec, rollout: Rollout, first_frame: int) -> int:
-    """Log one rollout from `first_frame` on (scene, reward series, saltations, Q bars); returns the next frame."""
+    """Log one rollout from `first_frame` on; returns the next frame.
+
+    Frame t shows the state s_t (agent box, path so far) and its Q(s_t, ·); for t ≥ 1 also the
+    reward of the step that led to it (raw, MSR, a saltation mark). The last frame is the end
+    state: its Q bars are cleared.
+    """
     rr = _rr()
     base = f"rollouts/{rollout.agent}"
     centers = rollout.positions[:, ::-1] + 0.5  # (row, col) → (x, y) cell centres
@@ -145,6 +163,10 @@ def log_rollout(rec, rollout: Rollout, first_frame: int) -> int:
         rec.log(f"{base}/scene/agent", rr.Boxes2D(centers=centers[t:t + 1], half_sizes=[[0.28, 0.28]],
                                                   radii=0.1, colors=[220, 0, 0]))
         rec.log(f"{base}/scene/path", rr.LineStrips2D([centers[: t + 1]], colors=[220, 0, 0], radii=0.05))
+        if t < rollout.steps:
+            rec.log(f"{base}/q_values", rr.BarChart(rollout.q_values[t]))
+        else:
+            rec.log(f"{base}/q_values", rr.Clear(recursive=False))
         if t == 0:
             continue
         s = t - 1  # the step that led here
@@ -152,7 +174,6 @@ def log_rollout(rec, rollout: Rollout, first_frame: int) -> int:
         rec.log(f"{base}/reward/msr", rr.Scalars(rollout.msr_rewards[s]))
         if rollout.saltation[s]:
             rec.log(f"{base}/reward/saltation", rr.Scalars(rollout.msr_rewards[s]))
-        rec.log(f"{base}/q_values", rr.BarChart(rollout.q_values[s]))
     return first_frame + rollout.steps + 1
 
 
@@ -246,6 +267,7 @@ class Recorder:
     def _start(self, trainer) -> None:
         from .envs.maze import make_maze
 
+        check_scene_env(trainer.config.env)
         self.trainer, specs = trainer, trainer.specs
         if self.agents is None:
             first = {}
@@ -254,9 +276,10 @@ class Recorder:
             self.agents = list(first.values())
         shown = next((i for i in self.agents if specs[i]["msr"]), self.agents[0])  # an MSR agent if any
         self.file = _RecordingFile(self.path, make_blueprint(specs[shown]["agent"], [s["agent"] for s in specs]))
-        maze = make_maze(**trainer.config.env_kwargs)
+        maze, c = make_maze(**trainer.config.env_kwargs), trainer.config
         for i in self.agents:
-            log_maze_static(self.file.rec, maze, specs[i]["agent"])
+            log_maze_static(self.file.rec, maze, specs[i]["agent"], specs[i]["msr"],
+                            specs[i]["eta"] if specs[i]["msr"] else c.eta[0])
         self.next_stage = (int(trainer.episode_count.min()) // self.every + 1) * self.every
 
     def snapshot(self) -> list[Rollout]:
@@ -284,7 +307,11 @@ class Recorder:
 
 
 def record_model(model_path: str | os.PathLike, out: str | os.PathLike, episodes: int = 5, seed: int = 0) -> Path:
-    """Record `episodes` greedy rollouts of a saved model (train --save-model) into `out` (.rrd)."""
+    """Record `episodes` greedy rollouts of a saved model (train --save-model) into `out` (.rrd).
+
+    Rollout k resets its env with seed `seed + k`. A greedy policy in the default maze (fixed
+    start cell) repeats the same episode; the seeds matter with `random_start=True`.
+    """
     from .envs.maze import make_maze
     from .train import load_model
 
@@ -292,12 +319,11 @@ def record_model(model_path: str | os.PathLike, out: str | os.PathLike, episodes
         raise ValueError(f"episodes must be an integer > 0, got {episodes}")
     check_recording_path(out)
     dqn, spec, config = load_model(model_path)
-    if config.env not in ("maze", "msr_tutorial/GridMaze-v0"):
-        raise ValueError(f"env must be 'maze' for rollout scenes (other envs add theirs), got {config.env!r}")
-    file = _RecordingFile(out, make_blueprint(spec["agent"]))
-    log_maze_static(file.rec, make_maze(**config.env_kwargs), spec["agent"])
-    frame = 0
+    check_scene_env(config.env)
     eta = spec["eta"] if spec["msr"] else config.eta[0]
+    file = _RecordingFile(out, make_blueprint(spec["agent"]))
+    log_maze_static(file.rec, make_maze(**config.env_kwargs), spec["agent"], spec["msr"], eta)
+    frame = 0
     for k in range(episodes):
         (r,) = greedy_rollouts(dqn, [0], [spec["agent"]], [eta], config.env, config.env_kwargs, seed=seed + k,
                                episode=k)

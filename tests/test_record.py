@@ -96,6 +96,11 @@ def test_rollouts_replay_in_the_reference_env(run):
         assert np.array_equal(mark_steps[mark_stages == stage], np.flatnonzero(changed) + 1)
         cells = np.array([b for b, s in zip(boxes, box_stages) if s == stage]) - 0.5  # (x, y) = (col, row)
         assert len(cells) == len(r) + 1
+        q_stages, q_bars = column(entities[f"{base}/q_values"], "BarChart:values", "episode")
+        bars = [b["buffer"] for b, s in zip(q_bars, q_stages) if s == stage]
+        clear_stages, _ = column(entities[f"{base}/q_values"], "Clear:is_recursive", "episode")
+        assert len(bars) == len(r) and all(len(b) == 4 for b in bars)  # Q(s_t) for every state before the end
+        assert (clear_stages == stage).sum() == 1  # the end state has no Q bars
         env = GridMaze()
         env.reset(seed=0)
         moves = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
@@ -148,6 +153,10 @@ def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="not a model saved by msr_tutorial"):
         record_model(tmp_path / "junk.pt", tmp_path / "x.rrd")
+    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--env", "lunar", "--episodes", "1",
+                           "--checkpoint-every", "0", "--record", str(tmp_path / "l.rrd"), "--out", str(tmp_path / "l")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "to record rollouts" in proc.stderr and not list(tmp_path.glob("*l.rrd*"))
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "replay", str(tmp_path / "none.rrd")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no recording at" in proc.stderr
