@@ -1,7 +1,7 @@
 """Environments: the paper's maze (and UAV task) as Gymnasium envs plus batched numpy forms.
 
 Registration happens here, once, on `import msr_tutorial`:
-`gymnasium.make("msr_tutorial/GridMaze-v0")`.
+`gymnasium.make("msr_tutorial/GridMaze-v0")`, `gymnasium.make("msr_tutorial/UAVSearch-v0")`.
 
 Training talks to a *batched env*: N independent envs behind one object with
 `reset(seeds) -> obs [n, obs_dim]`, `step(actions [n]) -> (obs, reward, terminated, truncated,
@@ -18,11 +18,12 @@ import numpy as np
 __all__ = ["ENV_IDS", "CHECKPOINTABLE_ENVS", "GymBatch", "make_batched"]
 
 gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze")
+gym.register(id="msr_tutorial/UAVSearch-v0", entry_point="msr_tutorial.envs.uav:UAVSearch")
 
-ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "lunar": "LunarLander-v3"}
+ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "uav": "msr_tutorial/UAVSearch-v0", "lunar": "LunarLander-v3"}
 """Short names the CLI accepts, and the Gymnasium ids they stand for."""
 
-CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"]}
+CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"], "uav", ENV_IDS["uav"]}
 """Envs whose batched form is plain numpy state, so a training checkpoint can hold it."""
 
 
@@ -78,6 +79,9 @@ def make_batched(env: str, n_envs: int, env_kwargs: dict | None = None):
         if env_id == ENV_IDS["maze"]:
             from .maze import BatchedGridMaze
             return BatchedGridMaze(n_envs, **kwargs)
+        if env_id == ENV_IDS["uav"]:
+            from .uav import BatchedUAVSearch
+            return BatchedUAVSearch(n_envs, **kwargs)
         return GymBatch(env_id, n_envs, **kwargs)
     except TypeError as e:  # an unknown keyword argument
         raise ValueError(f"env_kwargs {kwargs} do not fit env {env!r}: {e}") from None

@@ -361,8 +361,8 @@ class UAVSearch(gym.Env):
         for a, b in zip(self._trail, self._trail[1:]):
             line(a, b, (40, 90, 220))
         disk(self._target, uav.capture_radius, (0, 170, 0))
-        disk(self._pos, 0.18, (220, 0, 0))
         line(self._pos, self._pos + 0.45 * np.array([np.cos(self._heading), np.sin(self._heading)]), (120, 0, 0))
+        disk(self._pos, 0.18, (220, 0, 0))
         img[[0, -1]], img[:, [0, -1]] = 0, 0
         return img
 
