@@ -103,6 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="seed of the first rollout's env (default: 0)")
     r.add_argument("--out", required=True, metavar="FILE.rrd", help="the recording to write")
 
+    st = sub.add_parser("study", help="run (or resume) one of the paper's experiments, part by part",
+                        description="Run a named study: each part is a resumable training batch in OUT/<part>/.")
+    st.add_argument("name", help="the study: uav (Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds)")
+    st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
+    st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     v = sub.add_parser("replay", help="open a recording in the rerun viewer")
     v.add_argument("file", metavar="FILE.rrd", help="a recording (.rrd)")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead of the desktop one")
@@ -163,6 +170,15 @@ def main(argv=None) -> int:
             return _train(args, argv)
         if command == "record":
             return _record(args)
+        if command == "study":
+            from .study import run_study
+            out = args["out"] or f"data/{args['name']}_study"
+            parts = args["parts"].split(",") if args["parts"] else None
+            tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
+                               command="python -m msr_tutorial " + shlex.join(argv))
+            for part, table in tables.items():
+                print(f"{part}: {len(table['agent'])} rows for {len(set(table['agent']))} agents in {out}/{part}/")
+            return 0
         return _replay(args)
     except (ValueError, FileNotFoundError) as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")

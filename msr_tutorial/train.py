@@ -150,6 +150,12 @@ PRESETS: dict[str, dict] = {
     # Paper §3.3: batch 32, γ 0.99, lr 1e-4, replay 250000, ε 1 → 0.01. Live Box2D envs cannot be
     # checkpointed, hence no checkpoints.
     "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "checkpoint_every": 0},
+    # Paper §4.1: batch 32, γ 0.9, lr 1e-4, replay 50000, ε 1 → 0.05 decaying with steps. Ours, fixed
+    # on plain DQN only (10 seeds, 1500 episodes) before any MSR run and then frozen: MLP 64×64,
+    # ε over 30000 steps, target copy every 500 steps, 1000 steps of collection. That gave E_c
+    # 1203–1326 for all 10 seeds: learnable well inside 5000 episodes, not trivially early.
+    "uav": {"gamma": 0.9, "lr": 1e-4, "buffer_size": 50_000, "eps_end": 0.05, "eps_decay_steps": 30_000,
+            "learning_starts": 1000, "target_update_interval": 500, "hidden": (64, 64), "episodes": 5000},
 }
 """Per-env hyperparameter presets over `Config`'s defaults (the maze's defaults are Config's own)."""
 
@@ -424,12 +430,13 @@ def _check_writable(out: Path) -> None:
 
 def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool = False,
           callbacks=(), progress: bool = True, command: str | None = None,
-          model_dir: str | os.PathLike | None = None) -> dict:
+          model_dir: str | os.PathLike | None = None, records_file: str = "records.csv") -> dict:
     """Train the config's agents in one batch; return the record table (dict of columns).
 
     With `out_dir`: writes `config.json` (with `command`, the line that made it, if given),
     `records.csv` at every checkpoint and at the end, and `checkpoint.pt` every
-    `config.checkpoint_every` global steps (removed when the run completes). `resume=True`
+    `config.checkpoint_every` global steps (removed when the run completes). `records_file`
+    names the table (`records.csv.gz` for a compressed one). `resume=True`
     continues from `checkpoint.pt` if there is one; a finished run is not retrained.
     With `model_dir`, each agent's final Q-network is saved there (`save_models`).
     """
@@ -443,7 +450,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         return table
     out = Path(out_dir)
     _check_writable(out)
-    ckpt, records_path, config_path = out / "checkpoint.pt", out / "records.csv", out / "config.json"
+    ckpt, records_path, config_path = out / "checkpoint.pt", out / records_file, out / "config.json"
     meta = {"config": dataclasses.asdict(config), "command": command}
     if config.checkpoint_every and config.env not in CHECKPOINTABLE_ENVS:
         raise ValueError(f"checkpoint_every must be 0 for env {config.env!r}: its live Gymnasium envs "
