@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench data venv clean
+.PHONY: lab test bench data uav-study venv clean
 
 venv: $(STAMP)
 
@@ -27,7 +27,21 @@ test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
-data: data/recordings/maze_dqn_msr.rrd data/maze_eta_sweep/records.csv
+data: data/recordings/maze_dqn_msr.rrd data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz \
+	uav-study
+
+# UAV (§4): the plain-DQN calibration run the uav preset was frozen from (about 1 minute) ...
+data/uav_calibration/records.csv.gz: | $(STAMP)
+	rm -rf data/uav_calibration
+	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 1500 --lr 1e-4 --gamma 0.9 \
+		--buffer-size 50000 --eps-end 0.05 --eps-decay-steps 30000 --learning-starts 1000 \
+		--target-update-interval 500 --no-progress --checkpoint-every 0 --out data/uav_calibration
+	gzip -n data/uav_calibration/records.csv
+
+# ... and Table 1: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000 episodes (resumable;
+# about 10 minutes a part on a 2-core laptop; parts can run in parallel: --parts dqn, double, dueling).
+uav-study: | $(STAMP)
+	$(PY) -m msr_tutorial study uav --out data/uav_study --no-progress
 
 # Fig. 3 and Fig. 6: DQN on the maze without MSR and with η = 0.5, 1, 2, 4, 8; 10 seeds; one batch.
 data/maze_eta_sweep/records.csv: | $(STAMP)
