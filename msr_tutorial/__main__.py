@@ -99,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--env", default="maze", help="environment (must match the model's; default: maze)")
     r.add_argument("--model", required=True, help="a model file saved by train --save-model")
     r.add_argument("--episodes", type=int, default=5,
-                   help="rollouts to record (default: 5; with the maze's fixed start cell a greedy policy repeats one episode)")
+                   help="rollouts to record (default: 5; from the maze's fixed start cell a greedy policy "
+                        "repeats one episode)")
     r.add_argument("--seed", type=int, default=0, help="seed of the first rollout's env (default: 0)")
     r.add_argument("--out", required=True, metavar="FILE.rrd", help="the recording to write")
 

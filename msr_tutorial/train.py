@@ -134,7 +134,7 @@ class Config:
              "max_grad_norm", "None or a number > 0")
 
     @classmethod
-    def for_env(cls, env: str = "maze", **overrides) -> "Config":
+    def for_env(cls, env: str = "maze", **overrides) -> Config:
         """The preset of `env` (see `PRESETS`) with `overrides` applied."""
         return cls(env=env, **{**PRESETS.get(env, {}), **overrides})
 

@@ -4,7 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from msr_tutorial.msr import MAX_GAIN, MSRTransform, magnify, msr_reward
 

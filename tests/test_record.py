@@ -154,7 +154,8 @@ def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
     with pytest.raises(ValueError, match="not a model saved by msr_tutorial"):
         record_model(tmp_path / "junk.pt", tmp_path / "x.rrd")
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--env", "lunar", "--episodes", "1",
-                           "--checkpoint-every", "0", "--record", str(tmp_path / "l.rrd"), "--out", str(tmp_path / "l")],
+                           "--checkpoint-every", "0", "--record", str(tmp_path / "l.rrd"),
+                           "--out", str(tmp_path / "l")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "to record rollouts" in proc.stderr and not list(tmp_path.glob("*l.rrd*"))
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "replay", str(tmp_path / "none.rrd")],

@@ -24,6 +24,7 @@ def test_uav_study_is_table_1():
     for algo, config in parts.items():
         assert config.algo == algo and config.env == "uav" and config.episodes == 5000
         assert config.seeds == tuple(range(10)) and config.msr and config.baseline and config.eta == (2.0,)
-        assert (config.batch_size, config.gamma, config.lr, config.buffer_size, config.eps_end) == (32, 0.9, 1e-4, 50_000, 0.05)
+        paper = (config.batch_size, config.gamma, config.lr, config.buffer_size, config.eps_end)
+        assert paper == (32, 0.9, 1e-4, 50_000, 0.05)
     with pytest.raises(ValueError, match="study must be one of"):
         study.study_parts("nope")

@@ -16,7 +16,8 @@ from numbers import Integral, Real
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
+
+from .batched import BatchedEnv
 
 __all__ = ["DEFAULT_LAYOUT", "MOVES", "MazeSpec", "make_maze", "maze_step", "observe", "GridMaze",
            "BatchedGridMaze"]
@@ -257,7 +258,7 @@ class GridMaze(gym.Env):
         return next_state, reward.reshape(h * w, 4), terminated.reshape(h * w, 4)
 
 
-class BatchedGridMaze:
+class BatchedGridMaze(BatchedEnv):
     """`n_envs` independent `GridMaze`s stepped as one numpy program (for training, design §3).
 
     Env i agrees step for step with a `GridMaze` reset with `seeds[i]`: same generator
@@ -267,43 +268,21 @@ class BatchedGridMaze:
     """
 
     def __init__(self, n_envs: int, **maze_kwargs):
-        if not isinstance(n_envs, Integral) or isinstance(n_envs, bool) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        self.n_envs = int(n_envs)
+        super().__init__(n_envs, n_actions=4)
         self.maze = make_maze(**maze_kwargs)
         self.single_observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
         self.single_action_space = spaces.Discrete(4)
-        self._rngs: list[np.random.Generator | None] = [None] * self.n_envs
         self._pos = np.tile(self.maze.start, (self.n_envs, 1))  # [n, 2] int64
-        self._elapsed = np.zeros(self.n_envs, dtype=np.int64)
 
     @property
     def positions(self) -> np.ndarray:
         """The agents' cells (row, col), [n, 2] int64 (a copy): what a rollout scene draws."""
         return self._pos.copy()
 
-    def reset(self, seeds: Sequence[int | None] | None = None) -> np.ndarray:
-        """Reset every env; `seeds[i]` reseeds env i (None keeps its generator). Returns obs [n, 2]."""
-        seeds = [None] * self.n_envs if seeds is None else list(seeds)
-        if len(seeds) != self.n_envs:
-            raise ValueError(f"seeds must have one entry per env ({self.n_envs}), got {len(seeds)}")
-        for i, seed in enumerate(seeds):
-            if seed is not None or self._rngs[i] is None:  # as gymnasium.Env.reset / np_random
-                self._rngs[i], _ = seeding.np_random(seed)
-        return self.reset_done(np.ones(self.n_envs, dtype=bool))
+    def _start(self, i: int, rng: np.random.Generator) -> None:
+        self._pos[i] = _draw_start(self.maze, rng)
 
-    def reset_done(self, mask: np.ndarray) -> np.ndarray:
-        """Start a new episode in the envs where `mask` [n] bool is True, continuing their
-        generators (like `GridMaze.reset(seed=None)`). Returns obs [n, 2] float32 for all envs."""
-        mask = np.asarray(mask)
-        if mask.shape != (self.n_envs,) or mask.dtype != bool:
-            raise ValueError(f"mask must be a bool array of shape ({self.n_envs},), got "
-                             f"{mask.dtype} {mask.shape}")
-        for i in np.flatnonzero(mask):
-            if self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(None)
-            self._pos[i] = _draw_start(self.maze, self._rngs[i])
-        self._elapsed[mask] = 0
+    def _obs(self) -> np.ndarray:
         return observe(self.maze, self._pos)
 
     def step(self, actions: np.ndarray):
@@ -312,11 +291,7 @@ class BatchedGridMaze:
         Returns obs [n, 2] float32, reward [n] float64, terminated [n] bool, truncated [n] bool,
         info {"success": [n] bool}.
         """
-        actions = np.asarray(actions)
-        if actions.shape != (self.n_envs,) or not np.issubdtype(actions.dtype, np.integer) \
-                or ((actions < 0) | (actions > 3)).any():
-            raise ValueError(f"actions must be an integer array of shape ({self.n_envs},) with "
-                             f"values in 0..3, got {actions!r}")
+        actions = self._check_actions(actions)
         self._pos, reward, terminated, success = maze_step(self.maze, self._pos, actions)
         self._elapsed += 1
         truncated = (self._elapsed >= self.maze.max_steps) & ~terminated

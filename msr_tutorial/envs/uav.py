@@ -16,7 +16,8 @@ from numbers import Integral, Real
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
+
+from .batched import BatchedEnv
 
 __all__ = ["DEFAULT_OBSTACLES", "UAVSpec", "radar", "uav_step", "observe", "draw_episode", "UAVSearch",
            "BatchedUAVSearch"]
@@ -375,7 +376,7 @@ class UAVSearch(gym.Env):
         return img
 
 
-class BatchedUAVSearch:
+class BatchedUAVSearch(BatchedEnv):
     """`n_envs` independent `UAVSearch`es stepped as one numpy program (for training, design §3).
 
     Env i agrees step for step with a `UAVSearch` reset with `seeds[i]`: same generator
@@ -385,16 +386,14 @@ class BatchedUAVSearch:
     """
 
     def __init__(self, n_envs: int, **uav_kwargs):
-        self.n_envs = _count(n_envs, "n_envs")
+        super().__init__(n_envs, n_actions=3)
         self.uav = UAVSpec(**uav_kwargs)
         self.single_observation_space = self.uav.observation_space()
         self.single_action_space = spaces.Discrete(3)
-        self._rngs: list[np.random.Generator | None] = [None] * self.n_envs
         self._pos = np.full((self.n_envs, 2), self.uav.size / 2)  # [n, 2]
         self._heading = np.zeros(self.n_envs)  # [n] radians
         self._target = self._pos.copy()  # [n, 2]
         self._beams = np.ones((self.n_envs, self.uav.n_beams))  # [n, n_beams]
-        self._elapsed = np.zeros(self.n_envs, dtype=np.int64)
 
     positions = property(lambda self: self._pos.copy(), doc="UAV positions [n, 2] (a copy).")
     headings = property(lambda self: self._heading.copy(), doc="UAV headings [n], radians from +x.")
@@ -403,30 +402,11 @@ class BatchedUAVSearch:
     def _obs(self) -> np.ndarray:
         return observe(self.uav, self._pos, self._heading, self._target, self._beams)
 
-    def reset(self, seeds: Sequence[int | None] | None = None) -> np.ndarray:
-        """Reset every env; `seeds[i]` reseeds env i (None keeps its generator). Returns obs [n, obs_dim]."""
-        seeds = [None] * self.n_envs if seeds is None else list(seeds)
-        if len(seeds) != self.n_envs:
-            raise ValueError(f"seeds must have one entry per env ({self.n_envs}), got {len(seeds)}")
-        for i, seed in enumerate(seeds):
-            if seed is not None or self._rngs[i] is None:  # as gymnasium.Env.reset / np_random
-                self._rngs[i], _ = seeding.np_random(seed)
-        return self.reset_done(np.ones(self.n_envs, dtype=bool))
+    def _start(self, i: int, rng: np.random.Generator) -> None:
+        self._pos[i], self._heading[i], self._target[i] = draw_episode(self.uav, rng)
 
-    def reset_done(self, mask: np.ndarray) -> np.ndarray:
-        """Start a new episode in the envs where `mask` [n] bool is True, continuing their generators
-        (like `UAVSearch.reset(seed=None)`). Returns obs [n, obs_dim] float32 for all envs."""
-        mask = np.asarray(mask)
-        if mask.shape != (self.n_envs,) or mask.dtype != bool:
-            raise ValueError(f"mask must be a bool array of shape ({self.n_envs},), got {mask.dtype} {mask.shape}")
-        for i in np.flatnonzero(mask):
-            if self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(None)
-            self._pos[i], self._heading[i], self._target[i] = draw_episode(self.uav, self._rngs[i])
-        if mask.any():
-            self._beams[mask] = radar(self.uav, self._pos[mask], self._heading[mask])
-        self._elapsed[mask] = 0
-        return self._obs()
+    def _after_reset(self, mask: np.ndarray) -> None:
+        self._beams[mask] = radar(self.uav, self._pos[mask], self._heading[mask])
 
     def step(self, actions: np.ndarray):
         """Advance all envs by `actions` [n] int in 0..2.
@@ -434,11 +414,7 @@ class BatchedUAVSearch:
         Returns obs [n, obs_dim] float32, reward [n] float64, terminated [n] bool, truncated [n] bool,
         info {"success": [n] bool}.
         """
-        actions = np.asarray(actions)
-        if actions.shape != (self.n_envs,) or not np.issubdtype(actions.dtype, np.integer) \
-                or ((actions < 0) | (actions > 2)).any():
-            raise ValueError(f"actions must be an integer array of shape ({self.n_envs},) with "
-                             f"values in 0..2, got {actions!r}")
+        actions = self._check_actions(actions)
         self._pos, self._heading, self._beams, reward, terminated, success = uav_step(
             self.uav, self._pos, self._heading, self._target, actions)
         self._elapsed += 1
