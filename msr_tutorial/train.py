@@ -236,17 +236,14 @@ class Trainer:
         self.obs = self.env.reset(seeds)
         self.global_step = 0
         self.episode_count = np.zeros(n, np.int64)
-        self._reset_accumulators(np.ones(n, bool))
+        # The current episode's running sums, per agent.
+        self.ep_return, self.ep_loss = np.zeros(n), np.zeros(n)
+        self.ep_len, self.ep_modified, self.ep_updates = (np.zeros(n, np.int64) for _ in range(3))
         self.successes: list[list[bool]] = [[] for _ in range(n)]
         self.rows: list[tuple] = []
         self.final_params: dict[int, list[torch.Tensor]] = {}  # weights when the agent finished
 
     def _reset_accumulators(self, mask):
-        n = self.n_agents
-        if not hasattr(self, "ep_return"):
-            self.ep_return, self.ep_len = np.zeros(n), np.zeros(n, np.int64)
-            self.ep_modified, self.ep_updates = np.zeros(n, np.int64), np.zeros(n, np.int64)
-            self.ep_loss = np.zeros(n)
         for arr in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates, self.ep_loss):
             arr[mask] = 0
 
