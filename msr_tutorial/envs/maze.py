@@ -259,12 +259,10 @@ class GridMaze(gym.Env):
 
 
 class BatchedGridMaze(BatchedEnv):
-    """`n_envs` independent `GridMaze`s stepped as one numpy program (for training, design §3).
+    """`n_envs` independent `GridMaze`s as one numpy program (for training, design §3).
 
-    Env i agrees step for step with a `GridMaze` reset with `seeds[i]`: same generator
-    (`gymnasium.utils.seeding.np_random`), same draws in the same order. No autoreset: `step`
-    returns the true next observation and the caller resets finished envs with `reset_done`.
-    Picklable (plain numpy state), so a trainer can checkpoint it.
+    Env i agrees step for step with a `GridMaze` reset with `seeds[i]` (see `BatchedEnv`); no
+    autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
     """
 
     def __init__(self, n_envs: int, **maze_kwargs):

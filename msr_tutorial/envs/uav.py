@@ -377,12 +377,10 @@ class UAVSearch(gym.Env):
 
 
 class BatchedUAVSearch(BatchedEnv):
-    """`n_envs` independent `UAVSearch`es stepped as one numpy program (for training, design §3).
+    """`n_envs` independent `UAVSearch`s as one numpy program (for training, design §3).
 
-    Env i agrees step for step with a `UAVSearch` reset with `seeds[i]`: same generator
-    (`gymnasium.utils.seeding.np_random`), same draws in the same order. No autoreset: `step`
-    returns the true next observation and the caller resets finished envs with `reset_done`.
-    Picklable (plain numpy state), so a trainer can checkpoint it.
+    Env i agrees step for step with a `UAVSearch` reset with `seeds[i]` (see `BatchedEnv`); no
+    autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
     """
 
     def __init__(self, n_envs: int, **uav_kwargs):
