@@ -106,7 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("study", help="run (or resume) one of the paper's experiments, part by part",
                         description="Run a named study: each part is a resumable training batch in OUT/<part>/.")
-    st.add_argument("name", help="the study: uav (Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds)")
+    st.add_argument("name", help="the study: uav (Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds, and the "
+                                 "terminal-scaling ablation) or lunar (Fig. 8-9: DQN ± MSR η=5, 5 seeds; η sweep)")
     st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
     st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
     st.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -22,11 +22,18 @@ class ReplayBuffer:
         capacity: transitions kept per agent (paper: 50 000 UAV, 250 000 LunarLander).
         obs_dim: length of an observation vector.
         msr: the MSR transform applied at store time (its `enabled`/`eta` are per agent).
+        terminal_scale: the stored reward of a terminating transition is multiplied by this
+            (after MSR). 1 (the default) stores it as is; the UAV study's ablation uses MSR's
+            typical terminal factor here with MSR off. The raw reward is never changed.
     """
 
-    def __init__(self, n_agents: int, capacity: int, obs_dim: int, msr: MSRTransform):
+    def __init__(self, n_agents: int, capacity: int, obs_dim: int, msr: MSRTransform,
+                 terminal_scale: float = 1.0):
         if capacity <= 0:
             raise ValueError(f"capacity must be > 0, got {capacity}")
+        if not (np.isfinite(terminal_scale) and terminal_scale > 0):
+            raise ValueError(f"terminal_scale must be finite and > 0, got {terminal_scale!r}")
+        self.terminal_scale = float(terminal_scale)
         if msr.enabled.shape != (n_agents,):
             raise ValueError(f"msr has {msr.enabled.shape[0]} agents, the buffer {n_agents}")
         self.n_agents, self.capacity, self.msr = n_agents, capacity, msr
@@ -48,6 +55,8 @@ class ReplayBuffer:
         for MSR's r_{t−1}. Returns (stored reward [n] float64, MSR-modified [n] bool).
         """
         stored, modified = self.msr(raw_reward, done)
+        if self.terminal_scale != 1.0:
+            stored = np.where(terminated, stored * self.terminal_scale, stored)
         p = self.pos
         self.obs[:, p] = obs
         self.next_obs[:, p] = next_obs

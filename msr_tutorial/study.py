@@ -5,6 +5,16 @@ without and with MSR at η = 2, 10 seeds, 5000 episodes): one batch per algorith
 algorithm is one per batch. Each part is its own resumable run in OUT/<part>/ (records,
 config with the exact command, checkpoints); a finished part is not retrained, so the study
 can be run part by part (`--parts dqn`) and resumed after an interrupt.
+
+The UAV study also holds the ablation parts `dqn_terminal`, `double_terminal` and
+`dueling_terminal`: the same seeds without MSR, but with the stored reward of every terminating
+transition (r_a, r_b) multiplied by `UAV_TERMINAL_GAIN`, MSR's typical factor on them. They ask
+whether MSR does more than scaling the terminal rewards.
+
+`python -m msr_tutorial study lunar` runs §3.3 (Fig. 8–9) on LunarLander-v3: part `dqn` is DQN
+and DQN + MSR (η = 5) on seeds 0–4; part `eta_sweep` adds η = 1, 2, 10 on seeds 0–2 (η = 5 and
+no MSR on those seeds are part `dqn`'s agents: an agent's run depends only on its seed). Box2D
+envs cannot be checkpointed, so a lunar part is rerun whole after an interrupt.
 """
 
 from __future__ import annotations
@@ -12,17 +22,65 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .dqn import ALGOS
 from .train import Config, train
 
-__all__ = ["STUDIES", "study_parts", "run_study"]
+__all__ = ["STUDIES", "UAV_TERMINAL_GAIN", "terminal_gain", "study_parts", "run_study"]
+
+UAV_TERMINAL_GAIN = 1.55
+"""MSR's (η = 2) typical factor r*/r on the UAV's terminal rewards: the median of
+`terminal_gain("uav", 2.0)` (1.546), rounded. A test checks it against a fresh measurement."""
+
+
+def terminal_gain(env: str = "uav", eta: float = 2.0, n_envs: int = 64, steps: int = 5000, seed: int = 0):
+    """Median r*/r that MSR gives terminating transitions, measured under a uniform random policy.
+
+    Runs `n_envs` copies of `env` for `steps` steps and applies `msr_reward` to each terminal
+    reward with the previous step's raw reward. Returns (median, number of terminal transitions).
+    """
+    from .envs import make_batched
+    from .msr import msr_reward
+
+    batch = make_batched(env, n_envs)
+    rng = np.random.default_rng(seed)
+    batch.reset(list(range(seed * n_envs, (seed + 1) * n_envs)))
+    prev, ratios = np.full(n_envs, np.nan), []
+    for _ in range(steps):
+        _, r, term, trunc, _ = batch.step(rng.integers(0, batch.single_action_space.n, n_envs))
+        stored = msr_reward(r, prev, eta)
+        hit = term & (r != 0)
+        ratios.extend(stored[hit] / r[hit])
+        done = term | trunc
+        prev = np.where(done, np.nan, r)
+        batch.reset_done(done)
+    if not ratios:
+        raise ValueError(f"no terminal transition with a nonzero reward in {steps} steps of {env!r}")
+    return float(np.median(ratios)), len(ratios)
 
 
 def _uav(algo: str) -> Config:
     return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), msr=True, eta=(2.0,), baseline=True)
 
 
-STUDIES = {"uav": {algo: (lambda a=algo: _uav(a)) for algo in ALGOS}}
+def _uav_terminal(algo: str) -> Config:
+    return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), terminal_scale=UAV_TERMINAL_GAIN)
+
+
+def _lunar_dqn() -> Config:
+    return Config.for_env("lunar", seeds=tuple(range(5)), msr=True, eta=(5.0,), baseline=True)
+
+
+def _lunar_sweep() -> Config:
+    return Config.for_env("lunar", seeds=tuple(range(3)), msr=True, eta=(1.0, 2.0, 10.0))
+
+
+STUDIES = {
+    "uav": {**{algo: (lambda a=algo: _uav(a)) for algo in ALGOS},
+            **{f"{algo}_terminal": (lambda a=algo: _uav_terminal(a)) for algo in ALGOS}},
+    "lunar": {"dqn": _lunar_dqn, "eta_sweep": _lunar_sweep},
+}
 """{study: {part: () -> Config}}."""
 
 

@@ -87,6 +87,8 @@ class Config:
     """clip each agent's gradient norm to this; None: no clipping"""
     fused_adam: bool = True
     """torch's fused Adam kernel (fast); off: its foreach kernel, bit-identical to per-layer torch.optim.Adam"""
+    terminal_scale: float = 1.0
+    """ablation: multiply the stored reward of terminating transitions by this (raw rewards unchanged)"""
     env_kwargs: dict = field(default_factory=dict)
     """keyword arguments for the environment's constructor"""
     checkpoint_every: int = 20_000
@@ -125,10 +127,11 @@ class Config:
                           ("eps_decay_steps", 0), ("checkpoint_every", 0)):
             need(_is_int(getattr(self, name)) and getattr(self, name) >= low, name, f"an integer >= {low}")
         need(self.batch_size <= min(self.buffer_size, 2**20), "batch_size", "at most buffer_size (and 2**20)")
-        for name, low, high in (("sigma", 0, math.inf), ("lr", 0, math.inf), ("gamma", 0, 1),
-                                ("eps_start", 0, 1), ("eps_end", 0, 1)):
+        positive = ("sigma", "lr", "terminal_scale")
+        for name, low, high in (("sigma", 0, math.inf), ("lr", 0, math.inf), ("terminal_scale", 0, math.inf),
+                                ("gamma", 0, 1), ("eps_start", 0, 1), ("eps_end", 0, 1)):
             v = getattr(self, name)
-            ok = _is_real(v) and math.isfinite(v) and (low < v if name in ("sigma", "lr") else low <= v) and v <= high
+            ok = _is_real(v) and math.isfinite(v) and (low < v if name in positive else low <= v) and v <= high
             need(ok, name, f"a finite number > {low}" if high == math.inf else f"a number in [{low}, {high}]")
         need(self.max_grad_norm is None or (_is_real(self.max_grad_norm) and self.max_grad_norm > 0),
              "max_grad_norm", "None or a number > 0")
@@ -147,9 +150,14 @@ class Config:
 
 PRESETS: dict[str, dict] = {
     "maze": {},
-    # Paper §3.3: batch 32, γ 0.99, lr 1e-4, replay 250000, ε 1 → 0.01. Live Box2D envs cannot be
-    # checkpointed, hence no checkpoints.
-    "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "checkpoint_every": 0},
+    # Paper §3.3: batch 32, γ 0.99, lr 1e-4, replay 250000, ε 1 → 0.01 decaying with steps, at most
+    # 1000 steps per episode (LunarLander-v3's own limit). The paper gives no network or target
+    # period; ours, chosen before any run and not tuned: MLP 64×64 (a common size for LunarLander,
+    # and 1.5× the throughput of 128×128 here, see bench/), target copy every 1000 steps, 10000
+    # steps of collection, ε over the first 100000 steps. Live Box2D envs cannot be checkpointed.
+    "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "eps_decay_steps": 100_000,
+              "learning_starts": 10_000, "target_update_interval": 1000, "hidden": (64, 64), "episodes": 1000,
+              "checkpoint_every": 0},
     # Paper §4.1: batch 32, γ 0.9, lr 1e-4, replay 50000, ε 1 → 0.05 decaying with steps. Ours, fixed
     # on plain DQN only (10 seeds, 1500 episodes) before any MSR run and then frozen: MLP 64×64,
     # ε over 30000 steps, target copy every 500 steps, 1000 steps of collection. That gave E_c
@@ -231,7 +239,7 @@ class Trainer:
                        c.max_grad_norm, c.fused_adam)
         msr = MSRTransform([s["msr"] for s in self.specs], [1.0 if not s["msr"] else s["eta"] for s in self.specs],
                            c.sigma)
-        self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim, msr)
+        self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim, msr, c.terminal_scale)
         self.rand = AgentRandom(seeds)
         self.obs = self.env.reset(seeds)
         self.global_step = 0

@@ -31,6 +31,18 @@ def test_replay_stores_raw_and_msr_reward_side_by_side():
     assert not modified.any() and buf.reward[0, 2] == 100.0
 
 
+def test_terminal_scale_multiplies_only_terminating_stored_rewards():
+    buf = ReplayBuffer(2, 4, obs_dim=2, msr=MSRTransform([True, False], 2.0), terminal_scale=1.5)
+    add(buf, 0, [1.0, 1.0])
+    obs = np.zeros((2, 2), np.float32)  # agent 0 terminates, agent 1 is truncated (no scaling)
+    buf.add(obs, np.array([0, 0]), np.array([10.0, 10.0]), obs, np.array([True, False]), np.array([True, True]))
+    assert buf.reward[:, 0].tolist() == [1.0, 1.0] and buf.raw_reward[:, 1].tolist() == [10.0, 10.0]
+    assert buf.reward[0, 1] == pytest.approx(1.5 * msr_reward(10.0, 1.0, 2.0), rel=1e-6) and buf.reward[1, 1] == 10.0
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="terminal_scale must be finite and > 0"):
+            ReplayBuffer(2, 4, obs_dim=2, msr=MSRTransform([True, False], 2.0), terminal_scale=bad)
+
+
 def test_replay_ring_wraps_and_samples_per_agent():
     buf = make_buffer(capacity=3)
     for t in range(5):

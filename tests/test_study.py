@@ -18,9 +18,14 @@ def test_study_runs_parts_and_skips_finished_ones(tmp_path, monkeypatch):
     assert len(again["b"]["agent"]) == 3
 
 
-def test_uav_study_is_table_1():
+def test_uav_study_is_table_1_plus_the_terminal_ablation():
     parts = study.study_parts("uav")
-    assert sorted(parts) == ["double", "dqn", "dueling"]
+    assert sorted(parts) == ["double", "double_terminal", "dqn", "dqn_terminal", "dueling", "dueling_terminal"]
+    for algo in ("dqn", "double", "dueling"):
+        ablation = parts.pop(f"{algo}_terminal")
+        assert ablation.algo == algo and not ablation.msr and ablation.seeds == tuple(range(10))
+        assert ablation.terminal_scale == study.UAV_TERMINAL_GAIN
+        assert {**vars(ablation), "msr": True, "baseline": True, "terminal_scale": 1.0} == vars(parts[algo])
     for algo, config in parts.items():
         assert config.algo == algo and config.env == "uav" and config.episodes == 5000
         assert config.seeds == tuple(range(10)) and config.msr and config.baseline and config.eta == (2.0,)
@@ -28,3 +33,21 @@ def test_uav_study_is_table_1():
         assert paper == (32, 0.9, 1e-4, 50_000, 0.05)
     with pytest.raises(ValueError, match="study must be one of"):
         study.study_parts("nope")
+
+
+def test_uav_terminal_gain_is_msr_measured_factor():
+    gain, n = study.terminal_gain("uav", 2.0, n_envs=32, steps=2000, seed=1)  # a fresh sample
+    assert n > 1000 and abs(gain - study.UAV_TERMINAL_GAIN) < 0.01
+    assert study.terminal_gain("maze", 2.0, n_envs=8, steps=300)[0] > 1  # a goal or wall: magnified
+
+
+def test_lunar_study_is_fig_8_and_9():
+    parts = study.study_parts("lunar")
+    main, sweep = parts["dqn"], parts["eta_sweep"]
+    assert main.env == sweep.env == "lunar" and main.episodes == sweep.episodes >= 1000
+    assert main.seeds == tuple(range(5)) and main.baseline and main.eta == (5.0,)
+    assert len(sweep.seeds) >= 3 and set(sweep.seeds) <= set(main.seeds) and not sweep.baseline
+    assert set(sweep.eta) | set(main.eta) >= {1.0, 2.0, 5.0, 10.0}
+    paper = (main.batch_size, main.gamma, main.lr, main.buffer_size, main.eps_end)
+    assert paper == (32, 0.99, 1e-4, 250_000, 0.01)
+    assert {**vars(sweep), "seeds": main.seeds, "eta": main.eta, "baseline": True} == vars(main)
