@@ -110,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "terminal-scaling ablation) or lunar (Fig. 8-9: DQN ± MSR η=5, 5 seeds; η sweep)")
     st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
     st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
+    st.add_argument("--eval-episodes", type=int, default=100,
+                    help="greedy (ε = 0) evaluation episodes per trained agent, written to "
+                         "OUT/<part>/greedy_eval.csv.gz (default: 100; 0: none)")
     st.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("replay", help="open a recording in the rerun viewer")
@@ -176,8 +179,11 @@ def main(argv=None) -> int:
             from .study import run_study
             out = args["out"] or f"data/{args['name']}_study"
             parts = args["parts"].split(",") if args["parts"] else None
+            if args["eval_episodes"] < 0:
+                raise ValueError(f"--eval-episodes must be an integer >= 0, got {args['eval_episodes']}")
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
-                               command="python -m msr_tutorial " + shlex.join(argv))
+                               command="python -m msr_tutorial " + shlex.join(argv),
+                               eval_episodes=args["eval_episodes"])
             for part, table in tables.items():
                 print(f"{part}: {len(table['agent'])} rows for {len(set(table['agent']))} agents in {out}/{part}/")
             return 0

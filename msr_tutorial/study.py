@@ -90,8 +90,14 @@ def study_parts(name: str) -> dict:
     return {part: make() for part, make in STUDIES[name].items()}
 
 
-def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None):
-    """Run (or resume) the parts of a study into OUT/<part>/; returns {part: record table}."""
+def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None,
+              eval_episodes: int = 100):
+    """Run (or resume) the parts of a study into OUT/<part>/; returns {part: record table}.
+
+    After training, each agent's final greedy policy is evaluated on `eval_episodes` fresh
+    episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
+    that file exists already; 0 skips the evaluation.
+    """
     all_parts = study_parts(name)
     parts = list(all_parts) if not parts else list(parts)
     unknown = [p for p in parts if p not in all_parts]
@@ -102,5 +108,10 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
         out_dir = Path(out) / part
         tables[part] = train(all_parts[part], out_dir, resume=True, progress=progress, command=command,
                              model_dir=out_dir / "models", records_file="records.csv.gz")
+        eval_file = out_dir / "greedy_eval.csv.gz"
+        if eval_episodes and not eval_file.exists():
+            from .evaluate import evaluate_models, write_eval
+            agents = dict.fromkeys(tables[part]["agent"].tolist())
+            write_eval(eval_file, evaluate_models([out_dir / "models" / f"{a}.pt" for a in agents], eval_episodes))
     return tables
 

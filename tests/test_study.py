@@ -1,8 +1,10 @@
 """Studies: named lists of resumable training batches."""
 
+import numpy as np
 import pytest
 
 from msr_tutorial import read_records, study
+from msr_tutorial.evaluate import EVAL_SEED, eval_summary, evaluate_models, read_eval
 from msr_tutorial.train import Config
 
 
@@ -51,3 +53,28 @@ def test_lunar_study_is_fig_8_and_9():
     paper = (main.batch_size, main.gamma, main.lr, main.buffer_size, main.eps_end)
     assert paper == (32, 0.99, 1e-4, 250_000, 0.01)
     assert {**vars(sweep), "seeds": main.seeds, "eta": main.eta, "baseline": True} == vars(main)
+
+
+def test_study_evaluates_each_agent_greedily_once(tmp_path, monkeypatch):
+    tiny = {"a": lambda: Config(env="uav", seeds=(0, 1), episodes=3, learning_starts=20, hidden=(8,))}
+    monkeypatch.setitem(study.STUDIES, "tiny", tiny)
+    study.run_study("tiny", tmp_path, progress=False, eval_episodes=7)
+    table = read_eval(tmp_path / "a" / "greedy_eval.csv.gz")
+    assert table["agent"].tolist() == ["dqn_s0"] * 7 + ["dqn_s1"] * 7
+    assert table["env_seed"].tolist() == list(range(EVAL_SEED, EVAL_SEED + 7)) * 2  # the same episodes for all
+    again = evaluate_models([tmp_path / "a" / "models" / "dqn_s1.pt"], episodes=7)
+    assert np.array_equal(again["raw_return"], table["raw_return"][7:])  # greedy and seeded: repeatable
+    summary = eval_summary(table, solved=0.0)
+    assert summary["dqn_s0"]["episodes"] == 7 and 0 <= summary["dqn_s0"]["solved_share"] <= 1
+    assert summary["dqn_s0"]["mean_return"] == pytest.approx(table["raw_return"][:7].mean())
+
+
+def test_evaluate_rejects_bad_input(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no model file"):
+        evaluate_models([tmp_path / "missing.pt"])
+    with pytest.raises(ValueError, match="episodes must be an integer > 0"):
+        evaluate_models([tmp_path / "missing.pt"], episodes=0)
+    with pytest.raises(ValueError, match="at least one model"):
+        evaluate_models([])
+    with pytest.raises(FileNotFoundError, match="no evaluation table"):
+        read_eval(tmp_path / "none.csv.gz")

@@ -1,0 +1,136 @@
+"""Greedy evaluation (ε = 0) of trained agents: the raw return of fresh episodes.
+
+Training curves mix learning with exploration (ε > 0) and change as the agent learns; the
+LunarLander issue asks, like most of the literature, for each trained agent's greedy policy
+on 100 new episodes. `evaluate_models` loads models saved by `train --save-model`, runs each
+for `episodes` episodes with env seeds `seed, seed + 1, ...` (the same episodes for every
+agent, so agents are compared on equal terms) and returns one row per episode with the
+environment's raw return. For LunarLander, a return of at least 200 counts as "solved".
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .records import atomic_write_bytes
+
+__all__ = ["EVAL_COLUMNS", "SOLVED", "evaluate_models", "greedy_q", "write_eval", "read_eval", "eval_summary"]
+
+EVAL_COLUMNS = ("agent", "seed", "algo", "msr", "eta", "eval_episode", "env_seed", "raw_return", "steps",
+                "success")
+SOLVED = {"lunar": 200.0}
+"""Return at or above which an episode counts as solved (Gymnasium's LunarLander threshold)."""
+
+EVAL_SEED = 1_000_000
+"""First env seed of the evaluation episodes: far from the seeds training resets with."""
+
+
+def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> dict:
+    """Run each saved model's greedy policy for `episodes` episodes; returns a table (dict of columns).
+
+    All models must come from the same env. The episodes of one model run side by side in
+    `episodes` copies of the Gymnasium env, each stepped only until it ends.
+    """
+    import gymnasium as gym
+
+    from .envs import ENV_IDS
+    from .train import load_model
+
+    if not (isinstance(episodes, int) and episodes > 0):
+        raise ValueError(f"episodes must be an integer > 0, got {episodes!r}")
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise ValueError("paths must name at least one model file (train --save-model makes them)")
+    rows = {c: [] for c in EVAL_COLUMNS}
+    env_name = None
+    for path in paths:
+        dqn, spec, config = load_model(path)
+        if env_name is not None and config.env != env_name:
+            raise ValueError(f"all models must come from one env: {path} is {config.env!r}, not {env_name!r}")
+        env_name = config.env
+        envs = [gym.make(ENV_IDS.get(config.env, config.env), **config.env_kwargs) for _ in range(episodes)]
+        obs = np.stack([e.reset(seed=seed + k)[0] for k, e in enumerate(envs)]).astype(np.float32)
+        ret, steps = np.zeros(episodes), np.zeros(episodes, np.int64)
+        active, success = np.ones(episodes, bool), np.zeros(episodes, bool)
+        while active.any():
+            idx = np.flatnonzero(active)
+            actions = greedy_q(dqn, obs[idx]).argmax(axis=1)
+            for k, a in zip(idx, actions.tolist()):
+                o, r, term, trunc, info = envs[k].step(a)
+                obs[k], ret[k], steps[k] = o, ret[k] + r, steps[k] + 1
+                if term or trunc:
+                    active[k], success[k] = False, bool(info.get("success", False))
+        for e in envs:
+            e.close()
+        for k in range(episodes):
+            for c, v in (("agent", spec["agent"]), ("seed", spec["seed"]), ("algo", config.algo),
+                         ("msr", spec["msr"]), ("eta", spec["eta"]), ("eval_episode", k + 1),
+                         ("env_seed", seed + k), ("raw_return", ret[k]), ("steps", steps[k]),
+                         ("success", success[k])):
+                rows[c].append(v)
+    return {c: np.asarray(v) for c, v in rows.items()}
+
+
+def greedy_q(dqn, obs: np.ndarray) -> np.ndarray:
+    """Q-values [m, n_actions] of a one-agent DQN (as `load_model` gives) at m observations."""
+    import torch
+
+    with torch.inference_mode():
+        return dqn.q_network(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+
+def write_eval(path: str | os.PathLike, table: dict) -> None:
+    """Write an evaluation table as CSV (gzip if `path` ends in .gz), atomically."""
+    import csv
+    import gzip
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(EVAL_COLUMNS)
+    for row in zip(*(table[c] for c in EVAL_COLUMNS)):
+        w.writerow([repr(float(v)) if isinstance(v, np.floating) else
+                    int(v) if isinstance(v, (np.bool_, np.integer, bool)) else v for v in row])
+    data = buf.getvalue().encode()
+    atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
+
+
+def read_eval(path: str | os.PathLike) -> dict:
+    """Read a table written by `write_eval` into typed numpy columns."""
+    import csv
+    import gzip
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no evaluation table at {path}: run the command that makes it "
+                                f"(see README, 'How data/ was made')")
+    with (gzip.open if path.suffix == ".gz" else open)(path, "rt", newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0]) != EVAL_COLUMNS:
+        raise ValueError(f"{path} is not an evaluation table: expected columns {EVAL_COLUMNS}")
+    cols = list(zip(*rows[1:])) if len(rows) > 1 else [()] * len(EVAL_COLUMNS)
+    types = {"agent": str, "algo": str, "seed": int, "eval_episode": int, "env_seed": int, "steps": int,
+             "eta": float, "raw_return": float, "msr": bool, "success": bool}
+    out = {}
+    for name, col in zip(EVAL_COLUMNS, cols):
+        t = types[name]
+        out[name] = np.array([v == "1" or v == "True" for v in col] if t is bool else [t(v) for v in col],
+                             dtype=object if t is str else t)
+    out["agent"] = out["agent"].astype(str)
+    out["algo"] = out["algo"].astype(str)
+    return out
+
+
+def eval_summary(table: dict, solved: float | None = None) -> dict[str, dict]:
+    """Per agent: mean raw return over its evaluation episodes and, with `solved`, the share of
+    episodes at or above it."""
+    out = {}
+    for agent in dict.fromkeys(table["agent"].tolist()):
+        r = table["raw_return"][table["agent"] == agent]
+        out[agent] = {"mean_return": float(r.mean()), "episodes": int(r.size)}
+        if solved is not None:
+            out[agent]["solved_share"] = float((r >= solved).mean())
+    return out
