@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci",
-           "convergence_by_group"]
+           "convergence_by_group", "prob_improves", "average_reward_by_group"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
@@ -77,4 +77,33 @@ def convergence_by_group(table: dict, threshold: float = 0.8) -> dict[str, dict[
         for agent in agents:
             rows = select(table, agent=agent)
             out[label][int(rows["seed"][0])] = convergence_episode(rows["hit_rate"], threshold)
+    return out
+
+
+def prob_improves(base: dict, treated: dict) -> tuple[float, int]:
+    """P(treated converges earlier than base) over the seeds both were run on, paired by seed.
+
+    `base`, `treated`: {seed: E_c or None}, as `convergence_by_group` gives. A censored E_c
+    (None) counts as later than any finite one; a tie (both equal, or both censored) counts
+    one half. Returns (probability, number of paired seeds); NaN when no seed is shared.
+    """
+    def rank(e):
+        return float("inf") if e is None else e
+
+    seeds = sorted(set(base) & set(treated))
+    pairs = [(rank(base[s]), rank(treated[s])) for s in seeds]
+    wins = [0.5 if a == b else float(b < a) for a, b in pairs]
+    return (float(np.mean(wins)) if wins else float("nan")), len(seeds)
+
+
+def average_reward_by_group(table: dict, start: int = 4000, end: int = 5000) -> dict[str, dict[int, float]]:
+    """{setting label: {seed: R_a}} from a record table's per-episode average raw reward."""
+    from .records import groups, select
+
+    out = {}
+    for label, agents in groups(table).items():
+        out[label] = {}
+        for agent in agents:
+            rows = select(table, agent=agent)
+            out[label][int(rows["seed"][0])] = average_reward(rows["avg_raw_reward"], start, end)
     return out

@@ -44,3 +44,21 @@ def test_convergence_by_group_on_a_tiny_table():
              "msr": np.repeat([False, True], n), "eta": np.repeat([np.nan, 2.0], n), "seed": np.zeros(2 * n, int),
              "hit_rate": np.r_[np.linspace(0, 1, n), np.zeros(n)]}
     assert convergence_by_group(table) == {"DQN": {0: 121}, "DQN + MSR (η=2)": {0: None}}  # 120/149 ≥ 0.8
+
+
+def test_prob_improves_pairs_by_seed_and_ranks_censored_last():
+    from msr_tutorial.metrics import prob_improves
+    base = {0: 100, 1: 200, 2: None, 3: 50, 4: None}
+    treated = {0: 90, 1: 250, 2: 300, 3: 50, 4: None, 9: 1}  # seed 9 has no partner
+    p, n = prob_improves(base, treated)
+    assert n == 5 and p == pytest.approx((1 + 0 + 1 + 0.5 + 0.5) / 5)
+    assert prob_improves({0: None}, {0: 10}) == (1.0, 1) and prob_improves({0: 10}, {0: None}) == (0.0, 1)
+    assert np.isnan(prob_improves({0: 1}, {1: 1})[0])
+
+
+def test_average_reward_by_group_uses_the_window():
+    from msr_tutorial.metrics import average_reward_by_group
+    n = 10
+    table = {"agent": np.array(["dqn_s0"] * n), "seed": np.zeros(n, int), "algo": np.array(["dqn"] * n),
+             "msr": np.zeros(n, bool), "eta": np.full(n, np.nan), "avg_raw_reward": np.arange(n, dtype=float)}
+    assert average_reward_by_group(table, 5, 10) == {"DQN": {0: np.mean([5, 6, 7, 8, 9])}}
