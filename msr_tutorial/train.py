@@ -367,9 +367,13 @@ def _save_checkpoint(trainer: Trainer, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _as_json(config: Config) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
 def _load_checkpoint(path: Path, config: Config) -> Trainer:
     state = torch.load(path, weights_only=False)
-    if state["config"] != dataclasses.asdict(config):
+    if _as_json(Config(**state["config"])) != _as_json(config):
         raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
                          f"arguments, or start afresh in another out_dir")
     trainer = Trainer.__new__(Trainer)
@@ -466,7 +470,8 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         if not resume:
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")
-        if old["config"] != json.loads(json.dumps(meta["config"])):
+        # A config saved before a field existed compares with that field's default.
+        if _as_json(Config(**old["config"])) != _as_json(config):
             raise ValueError(f"out_dir {str(out)!r} holds a run with another config; resume with the same "
                              f"arguments, or choose another out_dir")
         if old.get("complete") and records_path.exists():

@@ -132,3 +132,15 @@ def test_truncation_bootstraps_and_ends_the_msr_episode():
     assert trainer.buffer.size == 50 and not trainer.buffer.terminated.any()
     table = trainer.table()
     assert (table["steps"] == 1).all() and (table["msr_modified"] == 0).all()
+
+
+def test_resume_accepts_a_config_saved_before_a_field_existed(tmp_path):
+    config = Config(seeds=(0,), episodes=2, learning_starts=20, hidden=(8,))
+    train(config, tmp_path, progress=False)
+    meta = json.loads((tmp_path / "config.json").read_text())
+    del meta["config"]["terminal_scale"]  # as written by an older version
+    (tmp_path / "config.json").write_text(json.dumps(meta))
+    assert len(train(config, tmp_path, resume=True, progress=False)["agent"]) == 2
+    with pytest.raises(ValueError, match="another config"):
+        train(Config(seeds=(0,), episodes=2, learning_starts=20, hidden=(8,), terminal_scale=2.0), tmp_path,
+              resume=True, progress=False)
