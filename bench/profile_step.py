@@ -1,11 +1,11 @@
 """Where a training step's time goes: torch ops (torch.profiler) and Python functions (cProfile).
 
     python bench/profile_step.py --env lunar --agents 10     # the hot loop of the LunarLander batch
-    python bench/profile_step.py --env maze --agents 60
+    python bench/profile_step.py --env uav --agents 60
 
 Runs the real `Trainer.step` past learning_starts (every profiled step trains), with the
-same settings as bench/throughput.py. bench/PROFILE.md records its output before and after
-the speed work.
+same settings as bench/throughput.py (the env's study preset, its network included).
+bench/PROFILE.md records its output before and after the speed work.
 """
 
 from __future__ import annotations
@@ -23,21 +23,20 @@ from torch.profiler import ProfilerActivity, profile
 import msr_tutorial  # noqa: F401
 from msr_tutorial.train import Config, Trainer
 
-HIDDEN = {"maze": (64, 64), "lunar": (128, 128)}
+ENVS = ("maze", "uav", "lunar")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env", default="lunar", choices=sorted(HIDDEN))
+    parser.add_argument("--env", default="lunar", choices=ENVS)
     parser.add_argument("--agents", type=int, default=10)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--rows", type=int, default=12, help="rows of each table")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = parser.parse_args()
 
-    config = Config.for_env(args.env, seeds=tuple(range(args.agents)), episodes=10**9, hidden=HIDDEN[args.env],
-                            msr=True, learning_starts=500, eps_decay_steps=500, checkpoint_every=0,
-                            threads=args.threads)
+    config = Config.for_env(args.env, seeds=tuple(range(args.agents)), episodes=10**9, msr=True,
+                            learning_starts=500, eps_decay_steps=500, checkpoint_every=0, threads=args.threads)
     trainer = Trainer(config)
     try:  # the trainer's own torch settings (threads, denormals), where it has them
         from msr_tutorial.train import torch_settings

@@ -27,14 +27,15 @@ import torch
 import msr_tutorial  # noqa: F401  (registers the envs)
 from msr_tutorial.train import Config, Trainer, torch_settings
 
-# The maze stands in for msr_tutorial/UAVSearch-v0 until that env exists.
-SETTINGS = [("maze", 1), ("maze", 10), ("maze", 60), ("lunar", 1), ("lunar", 10)]
-HIDDEN = {"maze": (64, 64), "lunar": (128, 128)}
-ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "lunar": "LunarLander-v3"}
+SETTINGS = [("uav", 1), ("uav", 10), ("uav", 60), ("lunar", 1), ("lunar", 10)]
+ENV_IDS = {"uav": "msr_tutorial/UAVSearch-v0", "lunar": "LunarLander-v3"}
+HIDDEN = {env: Config.for_env(env).hidden for env in ENV_IDS}
+"""The network the studies use: each env's preset (64×64 for both)."""
 LEARNING_STARTS = 500
 
 
 def config(env: str, n: int) -> Config:
+    """The env's study preset, shortened: learning and the ε decay end after LEARNING_STARTS."""
     return Config.for_env(env, seeds=tuple(range(n)), episodes=10**9, hidden=HIDDEN[env], msr=True,
                           learning_starts=LEARNING_STARTS, eps_decay_steps=LEARNING_STARTS, checkpoint_every=0,
                           threads=THREADS)
