@@ -88,20 +88,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: config.json, records.csv, checkpoint.pt")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--record", metavar="FILE.rrd", help="write a rerun recording: training scalars and greedy rollouts")
+    p.add_argument("--record", metavar="FILE.rrd",
+                   help="write a rerun recording: training scalars and greedy rollouts (env maze, uav or lunar)")
     p.add_argument("--record-every", type=int, default=100, metavar="K",
                    help="episodes between recorded greedy rollouts (default: 100)")
     p.add_argument("--save-model", nargs="?", const="", metavar="DIR",
                    help="save each agent's final Q-network, one small file each, to DIR (default: OUT/models)")
 
     r = sub.add_parser("record", help="record greedy rollouts of a saved model into a .rrd file",
-                       description="Record greedy (ε = 0) rollouts of a model saved by `train --save-model`.")
-    r.add_argument("--env", default="maze", help="environment (must match the model's; default: maze)")
+                       description="Record greedy (ε = 0) rollouts of a model saved by `train --save-model`, "
+                                   "in its env's scene (maze, uav or lunar).")
+    r.add_argument("--env", default=None, help="environment, checked against the model's (default: the model's)")
     r.add_argument("--model", required=True, help="a model file saved by train --save-model")
     r.add_argument("--episodes", type=int, default=5,
-                   help="rollouts to record (default: 5; from the maze's fixed start cell a greedy policy "
-                        "repeats one episode)")
+                   help="rollouts to record (default: 5); rollout k resets its env with seed SEED + k (uav, "
+                        "lunar: another start each; from the maze's fixed start cell a greedy policy repeats one "
+                        "episode)")
     r.add_argument("--seed", type=int, default=0, help="seed of the first rollout's env (default: 0)")
+    r.add_argument("--frame-every", type=int, default=4, metavar="K",
+                   help="lunar: log every K-th rendered frame, plus the first and last (default: 4)")
     r.add_argument("--out", required=True, metavar="FILE.rrd", help="the recording to write")
 
     st = sub.add_parser("study", help="run (or resume) one of the paper's experiments, part by part",
@@ -148,9 +153,10 @@ def _record(args: dict) -> int:
     from .train import load_model
 
     _, _, config = load_model(args["model"])
-    if config.env != args["env"] and ENV_IDS.get(args["env"]) != config.env:
-        raise ValueError(f"env {args['env']!r} does not match the model's env {config.env!r}")
-    print(f"wrote {record_model(args['model'], args['out'], args['episodes'], args['seed'])}")
+    env = args["env"]
+    if env is not None and config.env != env and ENV_IDS.get(env) != config.env:
+        raise ValueError(f"env {env!r} does not match the model's env {config.env!r}")
+    print(f"wrote {record_model(args['model'], args['out'], args['episodes'], args['seed'], args['frame_every'])}")
     return 0
 
 

@@ -1,5 +1,6 @@
 """rerun recordings read back with rerun.chunk.RrdReader and checked against the truth."""
 
+import io
 import subprocess
 import sys
 
@@ -7,8 +8,19 @@ import numpy as np
 import pytest
 
 from msr_tutorial import Config, msr_reward, select
+from msr_tutorial.__main__ import main
 from msr_tutorial.envs.maze import GridMaze
-from msr_tutorial.record import Recorder, greedy_rollouts, make_blueprint, read_recording, record_model
+from msr_tutorial.envs.uav import DEFAULT_OBSTACLES, UAVSearch
+from msr_tutorial.record import (
+    FRAME_DOWNSCALE,
+    Recorder,
+    check_scene_env,
+    greedy_rollouts,
+    make_blueprint,
+    read_recording,
+    record_model,
+    rollouts_from_recording,
+)
 from msr_tutorial.train import Trainer, save_models
 
 CONFIG = Config(seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100, buffer_size=2000,
@@ -115,8 +127,6 @@ def test_rollouts_replay_in_the_reference_env(run):
 
 def test_rollouts_read_back_match_a_fresh_rollout(run, tmp_path):
     """The last recorded rollout is the greedy rollout of the final network (deterministic)."""
-    from msr_tutorial.record import rollouts_from_recording
-
     trainer, _, _, recorder = run
     back = rollouts_from_recording(recorder.path, "dqn_msr2_s0")
     assert [r["episode"] for r in back] == [20, 40, 60]
@@ -153,11 +163,144 @@ def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="not a model saved by msr_tutorial"):
         record_model(tmp_path / "junk.pt", tmp_path / "x.rrd")
-    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--env", "lunar", "--episodes", "1",
-                           "--checkpoint-every", "0", "--record", str(tmp_path / "l.rrd"),
-                           "--out", str(tmp_path / "l")],
+    with pytest.raises(ValueError, match=r"env must be one of \('maze', .*'uav', .*'lunar', .*CartPole"):
+        check_scene_env("CartPole-v1")
+    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--env", "CartPole-v1", "--episodes", "1",
+                           "--checkpoint-every", "0", "--record", str(tmp_path / "c.rrd"),
+                           "--out", str(tmp_path / "c")],
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "to record rollouts" in proc.stderr and not list(tmp_path.glob("*l.rrd*"))
+    assert proc.returncode == 2 and "to record rollouts" in proc.stderr and "'lunar'" in proc.stderr
+    assert not list(tmp_path.glob("*c.rrd*")) and not (tmp_path / "c").exists()
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "replay", str(tmp_path / "none.rrd")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no recording at" in proc.stderr
+
+
+UAV_CONFIG = Config.for_env("uav", seeds=(0,), msr=True, baseline=True, episodes=3, hidden=(8,), learning_starts=20,
+                            buffer_size=2000)
+LUNAR_CONFIG = Config.for_env("lunar", seeds=(0,), msr=True, eta=5.0, baseline=True, episodes=2, hidden=(8,),
+                              learning_starts=20, buffer_size=2000)
+
+
+def recorded(config, path, every):
+    trainer = Trainer(config)
+    recorder = Recorder(path, every=every)
+    table = trainer.run(callbacks=[recorder], progress=False)
+    recorder.close(table)
+    return trainer, read_recording(path)
+
+
+@pytest.fixture(scope="module")
+def uav_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("uav") / "uav.rrd"
+    return (*recorded(UAV_CONFIG, path, every=2), path)
+
+
+@pytest.fixture(scope="module")
+def lunar_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("lunar") / "lunar.rrd"
+    return (*recorded(LUNAR_CONFIG, path, every=2), path)
+
+
+def assert_saltation_marks(back: dict, eta: float):
+    prev = np.r_[np.nan, back["raw"][:-1]]
+    msr, changed = msr_reward(back["raw"], prev, eta, return_mask=True)
+    np.testing.assert_allclose(back["msr"], msr, rtol=1e-6)
+    assert np.array_equal(back["saltation"], changed)
+
+
+def test_uav_recording_has_its_scene(uav_run):
+    """The blueprint's views all have data, and the static arena holds the obstacle circles."""
+    _, entities, _ = uav_run
+    agents = ["dqn_s0", "dqn_msr2_s0"]
+    for origin in blueprint_origins(make_blueprint("dqn_msr2_s0", agents, env="uav")):
+        assert any(e.startswith("/" + origin.strip("/")) for e in entities), origin
+    for agent in agents:
+        base = f"/rollouts/{agent}"
+        for leaf in ("arena", "obstacles", "target", "uav", "heading", "path", "beams"):
+            assert f"{base}/scene/{leaf}" in entities, leaf
+        circles = np.array(DEFAULT_OBSTACLES)
+        obstacles = entities[f"{base}/scene/obstacles"]
+        np.testing.assert_allclose(column(obstacles, "Points2D:positions")[0], np.c_[circles[:, 0], 10 - circles[:, 1]])
+        np.testing.assert_allclose(column(obstacles, "Points2D:radii")[0], circles[:, 2], rtol=1e-6)
+        _, beams = column(entities[f"{base}/scene/beams"], "LineStrips2D:strips", "episode")
+        assert all(len(b) == 9 for b in beams)  # one segment per radar beam, every frame
+
+
+def test_uav_rollouts_replay_in_the_reference_env(uav_run, tmp_path):
+    """Each stage's rollout, read back, is what a fresh UAVSearch reset with seed = stage gives
+    for the logged actions: start, target, every position and raw reward, and the episode end;
+    an MSR agent and its baseline start alike; saltation marks sit where msr_reward changes the
+    reward."""
+    trainer, _, path = uav_run
+    starts = {}
+    for agent, eta in (("dqn_s0", 2.0), ("dqn_msr2_s0", 2.0)):
+        back = rollouts_from_recording(path, agent)
+        assert [r["episode"] for r in back] == [2, 3]
+        for r in back:
+            env = UAVSearch()
+            env.reset(seed=r["episode"])
+            assert r["positions"].dtype == np.float64 and r["positions"].shape == (len(r["raw"]) + 1, 2)
+            np.testing.assert_allclose(r["positions"][0], env.position, atol=1e-5)
+            np.testing.assert_allclose(r["target"], env.target, atol=1e-5)
+            starts.setdefault(r["episode"], []).append(r["positions"][0])
+            for k, action in enumerate(r["actions"]):
+                _, reward, terminated, truncated, _ = env.step(int(action))
+                assert reward == pytest.approx(r["raw"][k], abs=1e-12)
+                np.testing.assert_allclose(r["positions"][k + 1], env.position, atol=1e-4)
+                assert (terminated or truncated) == (k == len(r["actions"]) - 1)
+            assert_saltation_marks(r, eta)
+    for first in starts.values():
+        np.testing.assert_array_equal(first[0], first[1])
+    (model,) = [p for p in save_models(trainer, tmp_path / "models") if p.stem == "dqn_msr2_s0"]
+    assert main(["record", "--model", str(model), "--episodes", "2", "--out", str(tmp_path / "model.rrd")]) == 0
+    back = rollouts_from_recording(tmp_path / "model.rrd", "dqn_msr2_s0")  # the CLI takes the model's env
+    assert [r["episode"] for r in back] == [0, 1] and not np.allclose(back[0]["target"], back[1]["target"])
+
+
+def test_lunar_recording_has_jpeg_frames_every_kth_step(lunar_run):
+    _, entities, path = lunar_run
+    agents = ["dqn_s0", "dqn_msr5_s0"]
+    for origin in blueprint_origins(make_blueprint("dqn_msr5_s0", agents, env="lunar")):
+        assert any(e.startswith("/" + origin.strip("/")) for e in entities), origin
+    from PIL import Image
+
+    for agent in agents:
+        base = f"/rollouts/{agent}"
+        media = column(entities[f"{base}/scene/frame"], "EncodedImage:media_type")
+        assert set(media) == {"image/jpeg"}
+        for r in rollouts_from_recording(path, agent, frames=True):
+            T = len(r["raw"])
+            assert r["states"].shape == (T + 1, 8)
+            assert r["frame_steps"].tolist() == sorted({*range(0, T + 1, 4), T})  # every 4th, first and last
+            assert r["frames"].shape == (len(r["frame_steps"]), 400 // FRAME_DOWNSCALE, 600 // FRAME_DOWNSCALE, 3)
+        blobs = column(entities[f"{base}/scene/frame"], "EncodedImage:blob")
+        assert all(len(b) < 15_000 for b in blobs)
+        assert Image.open(io.BytesIO(bytes(blobs[0]))).format == "JPEG"
+
+
+def test_lunar_rewards_replay_and_saltations(lunar_run):
+    """Raw rewards read back are a fresh LunarLander-v3's (seed = stage) for the logged actions,
+    sum to that episode's return, and end where it ends; saltation marks sit where msr_reward
+    (η = 5) changes the reward."""
+    import gymnasium as gym
+
+    _, _, path = lunar_run
+    for agent in ("dqn_s0", "dqn_msr5_s0"):
+        back = rollouts_from_recording(path, agent)
+        assert [r["episode"] for r in back] == [2]
+        for r in back:
+            env = gym.make("LunarLander-v3")
+            obs, _ = env.reset(seed=r["episode"])
+            np.testing.assert_allclose(r["states"][0], obs, atol=1e-6)
+            rewards, ended = [], False
+            for action in r["actions"]:
+                assert not ended
+                obs, reward, terminated, truncated, _ = env.step(int(action))
+                rewards.append(reward)
+                ended = terminated or truncated
+            assert ended
+            np.testing.assert_allclose(r["raw"], rewards, atol=1e-9)
+            assert r["raw"].sum() == pytest.approx(sum(rewards))
+            np.testing.assert_allclose(r["states"][-1], obs, atol=1e-6)
+            assert_saltation_marks(r, 5.0)
