@@ -27,8 +27,8 @@ test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
-data: data/recordings/maze_dqn_msr.rrd data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz \
-	uav-study
+data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
+	data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz uav-study
 
 # UAV (§4): the plain-DQN calibration run the uav preset was frozen from (about 1 minute) ...
 data/uav_calibration/records.csv.gz: | $(STAMP)
@@ -54,6 +54,21 @@ data/recordings/maze_dqn_msr.rrd: | $(STAMP)
 	rm -rf data/runs/maze_dqn_msr
 	$(PY) -m msr_tutorial train --env maze --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 500 \
 		--record $@ --record-every 100 --save-model data/models/maze_dqn_msr --out data/runs/maze_dqn_msr
+
+# Greedy rollouts of DQN and DQN + MSR (η = 2), seed 0, every 400 of 2000 UAV episodes (uav preset).
+data/recordings/uav_dqn_msr.rrd: | $(STAMP)
+	mkdir -p data/recordings data/models data/runs
+	rm -rf data/runs/uav_dqn_msr
+	$(PY) -m msr_tutorial train --env uav --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 2000 \
+		--record $@ --record-every 400 --save-model data/models/uav_dqn_msr --out data/runs/uav_dqn_msr --no-progress
+
+# The same for LunarLander (η = 5; lunar preset), every 250 of 1000 episodes; frames as JPEG.
+data/recordings/lunar_dqn_msr.rrd: | $(STAMP)
+	mkdir -p data/recordings data/models data/runs
+	rm -rf data/runs/lunar_dqn_msr
+	$(PY) -m msr_tutorial train --env lunar --algo dqn --msr --eta 5 --baseline --seeds 0 --episodes 1000 \
+		--record $@ --record-every 250 --save-model data/models/lunar_dqn_msr --out data/runs/lunar_dqn_msr \
+		--no-progress
 
 # Throughput against Stable-Baselines3 (installs the peer into the venv); BENCH_ARGS=--quick for a short run.
 bench: $(STAMP)
