@@ -6,7 +6,8 @@ import numpy as np
 
 from .records import group_label, groups
 
-__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout"]
+__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout", "plot_reward_series", "plot_uav_rollout",
+           "plot_lunar_rollout"]
 
 
 def seed_matrix(table: dict, column: str) -> dict[str, np.ndarray]:
@@ -68,7 +69,12 @@ def plot_rollout(env, rollout: dict, axes=None, title: str = ""):
     ax.plot(p[0, 1], p[0, 0], "s", color="tab:red", markersize=10, label="start")
     ax.plot(maze.goal[1] + 0.5, maze.goal[0] + 0.5, "o", color="green", markersize=14, label="goal")
     ax.set_title(title or f"greedy rollout after {rollout['episode']} episodes")
-    ax = axes[1]
+    plot_reward_series(axes[1], rollout)
+    return axes
+
+
+def plot_reward_series(ax, rollout: dict):
+    """A rollout's raw reward per step beside what MSR stores (or would store), saltations circled."""
     steps = np.arange(1, len(rollout["raw"]) + 1)
     ax.plot(steps, rollout["raw"], ".-", label="raw reward (env)")
     ax.plot(steps, rollout["msr"], ".--", label="MSR reward (what replay stores)")
@@ -77,4 +83,58 @@ def plot_rollout(env, rollout: dict, axes=None, title: str = ""):
     ax.set_xlabel("step")
     ax.set_ylabel("reward")
     ax.legend()
+    return ax
+
+
+def plot_uav_rollout(rollout: dict, spec=None, axes=None, title: str = ""):
+    """A static picture of one UAV rollout: arena, obstacles, target, path; raw vs MSR rewards.
+
+    `rollout`: a dict from `record.rollouts_from_recording` of a UAV recording (world
+    `positions` [T + 1, 2], `headings`, `target`); `spec`: the env's `UAVSpec` (default layout).
+    """
+    import matplotlib.pyplot as plt
+
+    from .envs.uav import UAVSpec
+
+    spec = spec or UAVSpec()
+    if axes is None:
+        axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
+    ax = axes[0]
+    ax.add_patch(plt.Rectangle((0, 0), spec.size, spec.size, fill=False, color="k"))
+    for x, y, r in spec.obstacles:
+        ax.add_patch(plt.Circle((x, y), r, color="0.45"))
+    ax.add_patch(plt.Circle(rollout["target"], spec.capture_radius, color="tab:green", alpha=0.6, label="target"))
+    p, h = rollout["positions"], rollout["headings"]
+    ax.plot(p[:, 0], p[:, 1], "-", color="tab:red", linewidth=2)
+    ax.plot(*p[0], "o", color="tab:red", markersize=7, label="start")
+    ax.arrow(*p[-1], 0.6 * np.cos(h[-1]), 0.6 * np.sin(h[-1]), head_width=0.25, color="tab:red")
+    ax.set_xlim(-0.2, spec.size + 0.2)
+    ax.set_ylim(-0.2, spec.size + 0.2)
+    ax.set_aspect("equal")
+    ax.tick_params(labelbottom=False, labelleft=False, length=0)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or f"greedy rollout after {rollout['episode']} episodes")
+    plot_reward_series(axes[1], rollout)
+    return axes
+
+
+def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str = ""):
+    """`n_frames` frames of one LunarLander rollout and its raw vs MSR rewards.
+
+    `rollout`: a dict from `record.rollouts_from_recording(..., frames=True)`.
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        fig = plt.figure(figsize=(13, 5.5))
+        grid = fig.add_gridspec(2, n_frames, height_ratios=[1, 1.3])
+        axes = [fig.add_subplot(grid[0, k]) for k in range(n_frames)] + [fig.add_subplot(grid[1, :])]
+    picks = np.linspace(0, len(rollout["frames"]) - 1, n_frames).round().astype(int)
+    for ax, k in zip(axes[:n_frames], picks):
+        ax.imshow(rollout["frames"][k])
+        ax.set_title(f"step {int(rollout['frame_steps'][k])}", fontsize=9)
+        ax.axis("off")
+    plot_reward_series(axes[n_frames], rollout)
+    axes[n_frames].set_title(title or f"greedy landing after {rollout['episode']} episodes: "
+                                      f"return {np.sum(rollout['raw']):.1f} in {len(rollout['raw'])} steps")
     return axes
