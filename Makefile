@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench data uav-study venv clean
+.PHONY: lab test bench data uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -28,7 +28,7 @@ test: $(STAMP)
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
-	data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz uav-study
+	data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz uav-study lunar-study
 
 # UAV (§4): the plain-DQN calibration run the uav preset was frozen from (about 1 minute) ...
 data/uav_calibration/records.csv.gz: | $(STAMP)
@@ -38,10 +38,16 @@ data/uav_calibration/records.csv.gz: | $(STAMP)
 		--target-update-interval 500 --no-progress --checkpoint-every 0 --out data/uav_calibration
 	gzip -n data/uav_calibration/records.csv
 
-# ... and Table 1: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000 episodes (resumable;
-# about 10 minutes a part on a 2-core laptop; parts can run in parallel: --parts dqn, double, dueling).
+# ... and Table 1: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000 episodes, plus the ablation
+# parts <algo>_terminal (resumable; about 10 minutes a part on a 2-core laptop; parts can run in
+# parallel: --parts dqn, double, dueling, dqn_terminal, ...). Each part ends with a greedy evaluation.
 uav-study: | $(STAMP)
 	$(PY) -m msr_tutorial study uav --out data/uav_study --no-progress
+
+# LunarLander (§3.3, Fig. 8-9): DQN ± MSR (η = 5), seeds 0-4, and η = 1, 2, 10 on seeds 0-2, 1000 episodes
+# (about 20 minutes a part; Box2D cannot checkpoint, so an interrupted part reruns whole).
+lunar-study: | $(STAMP)
+	$(PY) -m msr_tutorial study lunar --out data/lunar_study --no-progress
 
 # Fig. 3 and Fig. 6: DQN on the maze without MSR and with η = 0.5, 1, 2, 4, 8; 10 seeds; one batch.
 data/maze_eta_sweep/records.csv: | $(STAMP)
