@@ -5,7 +5,8 @@ LunarLander issue asks, like most of the literature, for each trained agent's gr
 on 100 new episodes. `evaluate_models` loads models saved by `train --save-model`, runs each
 for `episodes` episodes with env seeds `seed, seed + 1, ...` (the same episodes for every
 agent, so agents are compared on equal terms) and returns one row per episode with the
-environment's raw return. For LunarLander, a return of at least 200 counts as "solved".
+environment's raw return. `success` is the env's own `info["success"]` (maze, UAV); for
+LunarLander, which has none, it is "solved": a return of at least 200.
 """
 
 from __future__ import annotations
@@ -39,8 +40,10 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> dict:
     from .envs import ENV_IDS
     from .train import load_model
 
-    if not (isinstance(episodes, int) and episodes > 0):
+    if not (isinstance(episodes, int) and not isinstance(episodes, bool) and episodes > 0):
         raise ValueError(f"episodes must be an integer > 0, got {episodes!r}")
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     paths = [Path(p) for p in paths]
     if not paths:
         raise ValueError("paths must name at least one model file (train --save-model makes them)")
@@ -63,6 +66,8 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> dict:
                 obs[k], ret[k], steps[k] = o, ret[k] + r, steps[k] + 1
                 if term or trunc:
                     active[k], success[k] = False, bool(info.get("success", False))
+        if config.env in SOLVED:  # an env without its own success flag: solved episodes succeed
+            success = ret >= SOLVED[config.env]
         for e in envs:
             e.close()
         for k in range(episodes):

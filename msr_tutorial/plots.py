@@ -125,6 +125,10 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
     """
     import matplotlib.pyplot as plt
 
+    if "frames" not in rollout:
+        raise ValueError("rollout has no frames: read it with rollouts_from_recording(..., frames=True)")
+    if not (isinstance(n_frames, int) and n_frames >= 1):
+        raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
     if axes is None:
         fig = plt.figure(figsize=(13, 5.5))
         grid = fig.add_gridspec(2, n_frames, height_ratios=[1, 1.3])
@@ -135,6 +139,6 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
         ax.set_title(f"step {int(rollout['frame_steps'][k])}", fontsize=9)
         ax.axis("off")
     plot_reward_series(axes[n_frames], rollout)
-    axes[n_frames].set_title(title or f"greedy landing after {rollout['episode']} episodes: "
+    axes[n_frames].set_title(title or f"greedy episode after {rollout['episode']} episodes: "
                                       f"return {np.sum(rollout['raw']):.1f} in {len(rollout['raw'])} steps")
     return axes

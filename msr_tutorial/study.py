@@ -96,8 +96,10 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
 
     After training, each agent's final greedy policy is evaluated on `eval_episodes` fresh
     episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
-    that file exists already; 0 skips the evaluation.
+    that file exists already with that many episodes; 0 skips the evaluation.
     """
+    if not (isinstance(eval_episodes, int) and not isinstance(eval_episodes, bool) and eval_episodes >= 0):
+        raise ValueError(f"eval_episodes must be an integer >= 0, got {eval_episodes!r}")
     all_parts = study_parts(name)
     parts = list(all_parts) if not parts else list(parts)
     unknown = [p for p in parts if p not in all_parts]
@@ -109,6 +111,10 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
         tables[part] = train(all_parts[part], out_dir, resume=True, progress=progress, command=command,
                              model_dir=out_dir / "models", records_file="records.csv.gz")
         eval_file = out_dir / "greedy_eval.csv.gz"
+        if eval_episodes and eval_file.exists():
+            from .evaluate import read_eval
+            if read_eval(eval_file)["eval_episode"].max(initial=0) != eval_episodes:
+                eval_file.unlink()  # made with another episode count: redo it
         if eval_episodes and not eval_file.exists():
             from .evaluate import evaluate_models, write_eval
             agents = dict.fromkeys(tables[part]["agent"].tolist())

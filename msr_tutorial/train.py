@@ -371,9 +371,22 @@ def _as_json(config: Config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config)))
 
 
+def _saved_config(fields: dict, where: Path) -> dict:
+    """A saved config as JSON, a field it lacks at its default; a clear error if it cannot be read."""
+    unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(Config)})
+    if unknown:
+        raise ValueError(f"{where} was written by another version of msr_tutorial: unknown config fields "
+                         f"{unknown}; start afresh in another out_dir")
+    try:
+        return _as_json(Config(**fields))
+    except ValueError as e:
+        raise ValueError(f"{where} holds a config this version rejects ({e}); start afresh in another out_dir") \
+            from None
+
+
 def _load_checkpoint(path: Path, config: Config) -> Trainer:
     state = torch.load(path, weights_only=False)
-    if _as_json(Config(**state["config"])) != _as_json(config):
+    if _saved_config(state["config"], path) != _as_json(config):
         raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
                          f"arguments, or start afresh in another out_dir")
     trainer = Trainer.__new__(Trainer)
@@ -471,7 +484,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")
         # A config saved before a field existed compares with that field's default.
-        if _as_json(Config(**old["config"])) != _as_json(config):
+        if _saved_config(old["config"], config_path) != _as_json(config):
             raise ValueError(f"out_dir {str(out)!r} holds a run with another config; resume with the same "
                              f"arguments, or choose another out_dir")
         if old.get("complete") and records_path.exists():

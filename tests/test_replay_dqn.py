@@ -38,6 +38,10 @@ def test_terminal_scale_multiplies_only_terminating_stored_rewards():
     buf.add(obs, np.array([0, 0]), np.array([10.0, 10.0]), obs, np.array([True, False]), np.array([True, True]))
     assert buf.reward[:, 0].tolist() == [1.0, 1.0] and buf.raw_reward[:, 1].tolist() == [10.0, 10.0]
     assert buf.reward[0, 1] == pytest.approx(1.5 * msr_reward(10.0, 1.0, 2.0), rel=1e-6) and buf.reward[1, 1] == 10.0
+    add(buf, 2, [1.0, 1.0])  # the ablation's case: MSR off, a terminating transition, scaled alone
+    stored, _ = buf.add(obs, np.array([0, 0]), np.array([1.0, -10.0]), obs, np.array([False, True]),
+                        np.array([True, True]))
+    assert buf.reward[:, 3].tolist() == [1.0, -15.0] and buf.raw_reward[:, 3].tolist() == [1.0, -10.0]
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="terminal_scale must be finite and > 0"):
             ReplayBuffer(2, 4, obs_dim=2, msr=MSRTransform([True, False], 2.0), terminal_scale=bad)

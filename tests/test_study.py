@@ -67,6 +67,16 @@ def test_study_evaluates_each_agent_greedily_once(tmp_path, monkeypatch):
     summary = eval_summary(table, solved=0.0)
     assert summary["dqn_s0"]["episodes"] == 7 and 0 <= summary["dqn_s0"]["solved_share"] <= 1
     assert summary["dqn_s0"]["mean_return"] == pytest.approx(table["raw_return"][:7].mean())
+    study.run_study("tiny", tmp_path, progress=False, eval_episodes=3)  # another count: evaluated again
+    assert read_eval(tmp_path / "a" / "greedy_eval.csv.gz")["eval_episode"].max() == 3
+
+
+def test_lunar_success_is_solved(tmp_path, monkeypatch):
+    tiny = {"a": lambda: Config.for_env("lunar", seeds=(0,), episodes=1, learning_starts=20, hidden=(8,))}
+    monkeypatch.setitem(study.STUDIES, "tiny_lunar", tiny)
+    study.run_study("tiny_lunar", tmp_path, progress=False, eval_episodes=2)
+    table = read_eval(tmp_path / "a" / "greedy_eval.csv.gz")
+    assert np.array_equal(table["success"], table["raw_return"] >= 200)
 
 
 def test_evaluate_rejects_bad_input(tmp_path):
@@ -76,5 +86,9 @@ def test_evaluate_rejects_bad_input(tmp_path):
         evaluate_models([tmp_path / "missing.pt"], episodes=0)
     with pytest.raises(ValueError, match="at least one model"):
         evaluate_models([])
+    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+        evaluate_models([tmp_path / "missing.pt"], seed=-1)
+    with pytest.raises(ValueError, match="eval_episodes must be an integer >= 0"):
+        study.run_study("uav", tmp_path, eval_episodes=-1)
     with pytest.raises(FileNotFoundError, match="no evaluation table"):
         read_eval(tmp_path / "none.csv.gz")

@@ -100,6 +100,7 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     ({"seeds": ()}, "seeds"), ({"lr": -1.0}, "lr"), ({"sigma": 0.0}, "sigma"),
     ({"batch_size": 64, "buffer_size": 32}, "batch_size"), ({"buffer_size": 2.5}, "buffer_size"),
     ({"eta": "25"}, "eta"), ({"threads": 0}, "threads"), ({"env_kwargs": [1]}, "env_kwargs"),
+    ({"terminal_scale": 0.0}, "terminal_scale"),
 ])
 def test_bad_config_names_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=f"^{name} must be"):
@@ -144,3 +145,27 @@ def test_resume_accepts_a_config_saved_before_a_field_existed(tmp_path):
     with pytest.raises(ValueError, match="another config"):
         train(Config(seeds=(0,), episodes=2, learning_starts=20, hidden=(8,), terminal_scale=2.0), tmp_path,
               resume=True, progress=False)
+    meta["config"]["from_the_future"] = 1
+    (tmp_path / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"another version of msr_tutorial: unknown config fields \['from_the_f"):
+        train(config, tmp_path, resume=True, progress=False)
+
+
+def test_resume_from_a_checkpoint_saved_before_a_field_existed(tmp_path):
+    import torch
+    config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
+    full = train(config, progress=False)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > full["global_step"].max() // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    del state["config"]["terminal_scale"]  # as written by an older version
+    torch.save(state, tmp_path / "checkpoint.pt")
+    meta = json.loads((tmp_path / "config.json").read_text())
+    del meta["config"]["terminal_scale"]
+    (tmp_path / "config.json").write_text(json.dumps(meta))
+    assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
