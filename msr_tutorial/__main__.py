@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write a rerun recording: training scalars and greedy rollouts (env maze, uav or lunar)")
     p.add_argument("--record-every", type=int, default=100, metavar="K",
                    help="episodes between recorded greedy rollouts (default: 100)")
+    p.add_argument("--frame-every", type=int, default=4, metavar="K",
+                   help="with --record on lunar: log every K-th rendered frame, plus the first and last (default: 4)")
     p.add_argument("--save-model", nargs="?", const="", metavar="DIR",
                    help="save each agent's final Q-network, one small file each, to DIR (default: OUT/models)")
 
@@ -129,12 +131,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _train(args: dict, argv) -> int:
     out, resume, quiet = args.pop("out"), args.pop("resume"), args.pop("no_progress")
     record, every, save_model = args.pop("record"), args.pop("record_every"), args.pop("save_model")
+    frame_every = args.pop("frame_every")
     config = Config.for_env(args.pop("env", "maze"), **args)
     callbacks, recorder = [], None
     if record:
         from .record import Recorder, check_scene_env
         check_scene_env(config.env)  # before any training: no scene, no recording
-        recorder = Recorder(record, every=every)
+        recorder = Recorder(record, every=every, frame_every=frame_every)
         callbacks.append(recorder)
     model_dir = None if save_model is None else (save_model or f"{out}/models")
     table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
