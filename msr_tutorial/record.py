@@ -483,16 +483,15 @@ def log_static(rec, scene: Scene, agent: str, msr: bool = True, eta: float = 2.0
                                                                   markers="circle", marker_sizes=6), static=True)
 
 
-def log_rollout(rec, rollout: Rollout, first_frame: int, scene: Scene | None = None) -> int:
-    """Log one rollout from `first_frame` on, its scene drawn by `scene` (default: the default
-    maze's); returns the next frame.
+def log_rollout(rec, rollout: Rollout, first_frame: int, scene: Scene) -> int:
+    """Log one rollout from `first_frame` on, its scene drawn by `scene` (`scene_for(env)`);
+    returns the next frame.
 
     Frame t shows the state s_t (the scene) and its Q(s_t, ·) and greedy action; for t ≥ 1 also
     the reward of the step that led to it (raw, MSR, a saltation mark). The last frame is the
     end state: its Q bars are cleared.
     """
     rr = _rr()
-    scene = scene or MazeScene()
     base = f"rollouts/{rollout.agent}"
     for t in range(rollout.steps + 1):
         rec.set_time("frame", sequence=first_frame + t)
