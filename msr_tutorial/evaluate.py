@@ -33,11 +33,10 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> dict:
     """Run each saved model's greedy policy for `episodes` episodes; returns a table (dict of columns).
 
     All models must come from the same env. The episodes of one model run side by side in
-    `episodes` copies of the Gymnasium env, each stepped only until it ends.
+    `episodes` copies of the Gymnasium env (`GymBatch(stop_when_done=True)`), each stepped only
+    until it ends.
     """
-    import gymnasium as gym
-
-    from .envs import ENV_IDS
+    from .envs import ENV_IDS, GymBatch
     from .train import load_model
 
     if not (isinstance(episodes, int) and not isinstance(episodes, bool) and episodes > 0):
@@ -54,22 +53,20 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> dict:
         if env_name is not None and config.env != env_name:
             raise ValueError(f"all models must come from one env: {path} is {config.env!r}, not {env_name!r}")
         env_name = config.env
-        envs = [gym.make(ENV_IDS.get(config.env, config.env), **config.env_kwargs) for _ in range(episodes)]
-        obs = np.stack([e.reset(seed=seed + k)[0] for k, e in enumerate(envs)]).astype(np.float32)
-        ret, steps = np.zeros(episodes), np.zeros(episodes, np.int64)
-        active, success = np.ones(episodes, bool), np.zeros(episodes, bool)
-        while active.any():
-            idx = np.flatnonzero(active)
-            actions = greedy_q(dqn, obs[idx]).argmax(axis=1)
-            for k, a in zip(idx, actions.tolist()):
-                o, r, term, trunc, info = envs[k].step(a)
-                obs[k], ret[k], steps[k] = o, ret[k] + r, steps[k] + 1
-                if term or trunc:
-                    active[k], success[k] = False, bool(info.get("success", False))
+        batch = GymBatch(ENV_IDS.get(config.env, config.env), episodes, stop_when_done=True, **config.env_kwargs)
+        obs = batch.reset(range(seed, seed + episodes))
+        ret, steps, success = np.zeros(episodes), np.zeros(episodes, np.int64), np.zeros(episodes, bool)
+        actions = np.zeros(episodes, np.int64)
+        while not batch.done.all():
+            active = np.flatnonzero(~batch.done)
+            actions[active] = greedy_q(dqn, obs[active]).argmax(axis=1)  # the Q-values of running envs only
+            obs, r, _, _, info = batch.step(actions)
+            ret += r
+            steps[active] += 1
+            success |= info["success"]
+        batch.close()
         if config.env in SOLVED:  # an env without its own success flag: solved episodes succeed
             success = ret >= SOLVED[config.env]
-        for e in envs:
-            e.close()
         for k in range(episodes):
             for c, v in (("agent", spec["agent"]), ("seed", spec["seed"]), ("algo", config.algo),
                          ("msr", spec["msr"]), ("eta", spec["eta"]), ("eval_episode", k + 1),

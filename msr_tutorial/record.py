@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .envs import ENV_IDS
+from .envs import ENV_IDS, GymBatch
 from .msr import msr_reward
 
 __all__ = ["Rollout", "Scene", "Recorder", "SCENE_ENVS", "scene_for", "greedy_rollouts", "log_training",
@@ -304,19 +304,16 @@ class UAVScene(Scene):
                 for s, p in _by_stage(stages, pts).items()}
 
 
-class _RenderedEnvs:
-    """One Gymnasium env per rollout, made with render_mode="rgb_array", with the batched-env
-    interface (reset(seeds), step(actions)); env i is stepped only until it is done. `frames[i]`
-    keeps env i's rendered frame at every `frame_every`-th state and at its first and last,
-    shrunk by `FRAME_DOWNSCALE`. Positions are the observations' first two entries."""
+class _RenderedEnvs(GymBatch):
+    """One Gymnasium env per rollout, made with render_mode="rgb_array", each stepped only until
+    it is done (`GymBatch(stop_when_done=True)`). `frames[i]` keeps env i's rendered frame at
+    every `frame_every`-th state and at its first and last, shrunk by `FRAME_DOWNSCALE`."""
 
     def __init__(self, env_id: str, n: int, env_kwargs: dict, frame_every: int):
-        import gymnasium as gym
-
-        self.envs = [gym.make(env_id, render_mode="rgb_array", **env_kwargs) for _ in range(n)]
+        super().__init__(env_id, n, stop_when_done=True, render_mode="rgb_array", **env_kwargs)
         self.frame_every = frame_every
         self.frames: list[dict[int, np.ndarray]] = [{} for _ in range(n)]
-        self.t, self.done = np.zeros(n, np.int64), np.zeros(n, bool)
+        self.t = np.zeros(n, np.int64)
 
     def _frame(self, i: int) -> np.ndarray:
         img, f = self.envs[i].render(), FRAME_DOWNSCALE
@@ -324,26 +321,19 @@ class _RenderedEnvs:
         return img[: h * f, : w * f].reshape(h, f, w, f, -1).mean((1, 3)).round().astype(np.uint8)
 
     def reset(self, seeds) -> np.ndarray:
-        self.obs = np.stack([env.reset(seed=s)[0] for env, s in zip(self.envs, seeds)]).astype(np.float32)
-        self.frames = [{0: self._frame(i)} for i in range(len(self.envs))]
-        self.t[:], self.done[:] = 0, False
-        return self.obs.copy()
+        obs = super().reset(seeds)
+        self.frames = [{0: self._frame(i)} for i in range(self.n_envs)]
+        self.t[:] = 0
+        return obs
 
     def step(self, actions):
-        n = len(self.envs)
-        reward, terminated, truncated, success = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
-        for i in np.flatnonzero(~self.done):
-            self.obs[i], reward[i], terminated[i], truncated[i], info = self.envs[i].step(int(actions[i]))
-            success[i] = info.get("success", False)
+        active = np.flatnonzero(~self.done)
+        out = super().step(actions)
+        for i in active:
             self.t[i] += 1
-            self.done[i] = terminated[i] or truncated[i]
             if self.done[i] or self.t[i] % self.frame_every == 0:
                 self.frames[i][int(self.t[i])] = self._frame(i)
-        return self.obs.copy(), reward, terminated, truncated, {"success": success}
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        return out
 
 
 class LunarScene(Scene):

@@ -31,11 +31,15 @@ class GymBatch:
     """N Gymnasium envs stepped in a Python loop, with the batched-env interface.
 
     `info["success"]` is the env's own `info["success"]` where it reports one, else False.
+    With `stop_when_done`, an env that has ended is not stepped again until the next `reset`
+    (its slot then returns reward 0, not terminated): for evaluations and recordings that run
+    each env for exactly one episode. `done` [n] says which have ended. `kwargs` go to
+    `gym.make` (e.g. `render_mode`).
     """
 
-    def __init__(self, env_id: str, n_envs: int, **kwargs):
+    def __init__(self, env_id: str, n_envs: int, stop_when_done: bool = False, **kwargs):
         self.envs = [gym.make(env_id, **kwargs) for _ in range(n_envs)]
-        self.n_envs = n_envs
+        self.n_envs, self.stop_when_done = n_envs, stop_when_done
         self.single_observation_space = self.envs[0].observation_space
         self.single_action_space = self.envs[0].action_space
         if not isinstance(self.single_action_space, gym.spaces.Discrete):
@@ -46,27 +50,36 @@ class GymBatch:
             raise ValueError(f"env {env_id!r} must have a flat Box observation space, "
                              f"it has {self.single_observation_space}")
         self._obs = np.zeros((n_envs,) + self.single_observation_space.shape, np.float32)
+        self.done = np.zeros(n_envs, bool)
 
     def reset(self, seeds=None) -> np.ndarray:
         seeds = [None] * self.n_envs if seeds is None else list(seeds)
         self._obs = np.stack([env.reset(seed=s)[0] for env, s in zip(self.envs, seeds)]).astype(np.float32)
+        self.done[:] = False
         return self._obs.copy()
 
     def step(self, actions):
         n = self.n_envs
-        obs = np.empty_like(self._obs)
-        reward, terminated, truncated, success = np.empty(n), np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
-        for i, (env, a) in enumerate(zip(self.envs, actions.tolist())):
-            obs[i], reward[i], terminated[i], truncated[i], info = env.step(a)
+        obs = self._obs.copy()
+        reward, terminated, truncated, success = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
+        stepped = np.flatnonzero(~self.done) if self.stop_when_done else range(n)
+        actions = np.asarray(actions).tolist()
+        for i in stepped:
+            obs[i], reward[i], terminated[i], truncated[i], info = self.envs[i].step(actions[i])
             success[i] = info.get("success", False)
+        self.done |= terminated | truncated
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, {"success": success}
 
     def reset_done(self, mask) -> np.ndarray:
         for i in np.flatnonzero(mask):
             self._obs[i] = self.envs[i].reset()[0]
+        self.done[mask] = False
         return self._obs.copy()
 
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
 
 
 def make_batched(env: str, n_envs: int, env_kwargs: dict | None = None):
