@@ -36,6 +36,7 @@ def test_lunar_picture_shows_evenly_spaced_frames():
     r = rollout(frames=frames, frame_steps=np.array([0, 4, 8, 12, 13]))
     axes = plot_lunar_rollout(r, n_frames=3)
     assert [ax.get_title() for ax in axes[:3]] == ["step 0", "step 8", "step 13"]
+    assert [int(ax.images[0].get_array()[0, 0, 0]) for ax in axes[:3]] == [0, 2, 4]  # frames 0, 2 and 4 shown
     assert "return" in axes[3].get_title()
     plt.close("all")
 
