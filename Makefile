@@ -44,8 +44,9 @@ data/uav_calibration/records.csv.gz: | $(STAMP)
 uav-study: | $(STAMP)
 	$(PY) -m msr_tutorial study uav --out data/uav_study --no-progress
 
-# LunarLander (§3.3, Fig. 8-9): DQN ± MSR (η = 5), seeds 0-4, and η = 1, 2, 10 on seeds 0-2, 1000 episodes
-# (about 20 minutes a part; Box2D cannot checkpoint, so an interrupted part reruns whole).
+# LunarLander (§3.3, Fig. 8-9): DQN ± MSR (η = 5), seeds 0-4, and η = 1, 2, 10 on seeds 0-2, 2000 episodes
+# (about 45 minutes a part; Box2D cannot checkpoint, so an interrupted part reruns whole; the parts can
+# run side by side: --parts dqn and --parts eta_sweep).
 lunar-study: | $(STAMP)
 	$(PY) -m msr_tutorial study lunar --out data/lunar_study --no-progress
 
