@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .records import atomic_write_bytes
+from .records import read_table, write_table
 
 __all__ = ["EVAL_COLUMNS", "SOLVED", "evaluate_models", "greedy_q", "write_eval", "read_eval", "eval_summary"]
 
-EVAL_COLUMNS = ("agent", "seed", "algo", "msr", "eta", "eval_episode", "env_seed", "raw_return", "steps",
-                "success")
+EVAL_COLUMNS = {"agent": str, "seed": int, "algo": str, "msr": bool, "eta": float, "eval_episode": int,
+                "env_seed": int, "raw_return": float, "steps": int, "success": bool}
+"""The evaluation table's columns and their types: one row per agent and evaluation episode."""
 SOLVED = {"lunar": 200.0}
 """Return at or above which an episode counts as solved (Gymnasium's LunarLander threshold)."""
 
@@ -86,44 +87,12 @@ def greedy_q(dqn, obs: np.ndarray) -> np.ndarray:
 
 def write_eval(path: str | os.PathLike, table: dict) -> None:
     """Write an evaluation table as CSV (gzip if `path` ends in .gz), atomically."""
-    import csv
-    import gzip
-    import io
-
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(EVAL_COLUMNS)
-    for row in zip(*(table[c] for c in EVAL_COLUMNS)):
-        w.writerow([repr(float(v)) if isinstance(v, np.floating) else
-                    int(v) if isinstance(v, (np.bool_, np.integer, bool)) else v for v in row])
-    data = buf.getvalue().encode()
-    atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
+    write_table(path, table, EVAL_COLUMNS)
 
 
 def read_eval(path: str | os.PathLike) -> dict:
     """Read a table written by `write_eval` into typed numpy columns."""
-    import csv
-    import gzip
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no evaluation table at {path}: run the command that makes it "
-                                f"(see README, 'How data/ was made')")
-    with (gzip.open if path.suffix == ".gz" else open)(path, "rt", newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or tuple(rows[0]) != EVAL_COLUMNS:
-        raise ValueError(f"{path} is not an evaluation table: expected columns {EVAL_COLUMNS}")
-    cols = list(zip(*rows[1:])) if len(rows) > 1 else [()] * len(EVAL_COLUMNS)
-    types = {"agent": str, "algo": str, "seed": int, "eval_episode": int, "env_seed": int, "steps": int,
-             "eta": float, "raw_return": float, "msr": bool, "success": bool}
-    out = {}
-    for name, col in zip(EVAL_COLUMNS, cols):
-        t = types[name]
-        out[name] = np.array([v == "1" or v == "True" for v in col] if t is bool else [t(v) for v in col],
-                             dtype=object if t is str else t)
-    out["agent"] = out["agent"].astype(str)
-    out["algo"] = out["algo"].astype(str)
-    return out
+    return read_table(path, EVAL_COLUMNS, "evaluation table")
 
 
 def eval_summary(table: dict, solved: float | None = None) -> dict[str, dict]:

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "atomic_write_bytes", "read_records", "write_records", "select", "group_label", "groups"]
+__all__ = ["COLUMNS", "atomic_write_bytes", "read_table", "write_table", "read_records", "write_records", "select",
+           "group_label", "groups"]
 
 COLUMNS = {
     "agent": str,            # e.g. "dqn_msr2_s3": algo, MSR setting, seed
@@ -52,12 +53,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-def write_records(path: str | os.PathLike, table: dict) -> None:
-    """Write a record table (dict of columns) as CSV, atomically; gzip if `path` ends in .gz."""
+def write_table(path: str | os.PathLike, table: dict, columns) -> None:
+    """Write a table (dict of columns) with `columns` (names, in order) as CSV, atomically; gzip
+    if `path` ends in .gz."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
-    cols = [np.asarray(table[c]) for c in COLUMNS]
+    w.writerow(columns)
+    cols = [np.asarray(table[c]) for c in columns]
     for row in zip(*cols):
         w.writerow([repr(float(v)) if isinstance(v, np.floating) else
                     int(v) if isinstance(v, (np.bool_, np.integer)) else v for v in row])
@@ -65,20 +67,21 @@ def write_records(path: str | os.PathLike, table: dict) -> None:
     atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
 
 
-def read_records(path: str | os.PathLike) -> dict:
-    """Read a record table written by `write_records` into a dict of typed numpy columns."""
+def read_table(path: str | os.PathLike, columns: dict, what: str = "record table") -> dict:
+    """Read a table written by `write_table` with `columns` ({name: type}) into typed numpy
+    columns; `what` names the kind of table in the errors."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no record table at {path}: run the command that makes it "
+        raise FileNotFoundError(f"no {what} at {path}: run the command that makes it "
                                 f"(see README, 'How data/ was made'), or check the path")
     opener = gzip.open if path.suffix == ".gz" else open
     with opener(path, "rt", newline="") as f:
         rows = list(csv.reader(f))
-    header, body = rows[0], rows[1:]
-    if header != list(COLUMNS):
-        raise ValueError(f"{path} is not a record table: columns {header}, expected {list(COLUMNS)}")
+    header, body = (rows[0], rows[1:]) if rows else ([], [])
+    if header != list(columns):
+        raise ValueError(f"{path} is not the expected {what}: columns {header}, expected {list(columns)}")
     out = {}
-    for j, (name, typ) in enumerate(COLUMNS.items()):
+    for j, (name, typ) in enumerate(columns.items()):
         vals = [r[j] for r in body]
         if typ is str:
             out[name] = np.array(vals, dtype=str)
@@ -87,6 +90,16 @@ def read_records(path: str | os.PathLike) -> dict:
         else:
             out[name] = np.array(vals, dtype=np.float64 if typ is float else np.int64)
     return out
+
+
+def write_records(path: str | os.PathLike, table: dict) -> None:
+    """Write a record table (dict of columns) as CSV, atomically; gzip if `path` ends in .gz."""
+    write_table(path, table, COLUMNS)
+
+
+def read_records(path: str | os.PathLike) -> dict:
+    """Read a record table written by `write_records` into a dict of typed numpy columns."""
+    return read_table(path, COLUMNS)
 
 
 def select(table: dict, **where) -> dict:

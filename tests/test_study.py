@@ -92,3 +92,10 @@ def test_evaluate_rejects_bad_input(tmp_path):
         study.run_study("uav", tmp_path, eval_episodes=-1)
     with pytest.raises(FileNotFoundError, match="no evaluation table"):
         read_eval(tmp_path / "none.csv.gz")
+
+
+def test_read_eval_rejects_another_table(tmp_path):
+    from msr_tutorial.records import write_table
+    write_table(tmp_path / "t.csv", {"a": np.arange(2)}, ["a"])
+    with pytest.raises(ValueError, match="is not the expected evaluation table"):
+        read_eval(tmp_path / "t.csv")
