@@ -21,7 +21,8 @@ import torch
 from torch.profiler import ProfilerActivity, profile
 
 import msr_tutorial  # noqa: F401
-from msr_tutorial.train import Config, Trainer
+from msr_tutorial.config import Config
+from msr_tutorial.train import Trainer
 
 ENVS = ("maze", "uav", "lunar")
 

@@ -25,7 +25,8 @@ import time
 import torch
 
 import msr_tutorial  # noqa: F401  (registers the envs)
-from msr_tutorial.train import Config, Trainer, torch_settings
+from msr_tutorial.config import Config
+from msr_tutorial.train import Trainer, torch_settings
 
 SETTINGS = [("uav", 1), ("uav", 10), ("uav", 60), ("lunar", 1), ("lunar", 10)]
 ENV_IDS = {"uav": "msr_tutorial/UAVSearch-v0", "lunar": "LunarLander-v3"}

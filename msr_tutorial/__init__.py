@@ -10,13 +10,14 @@ Importing the package registers `msr_tutorial/GridMaze-v0` with Gymnasium.
 from pathlib import Path
 
 from . import envs
+from .config import Config
 from .metrics import average_reward, convergence_episode, hit_rate, summarize
 from .msr import magnify, msr_reward
-from .records import read_records, select, write_records
-from .train import Config, train
+from .records import frame, provenance, read_records, select, write_records
+from .train import train
 
-__all__ = ["envs", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records", "select",
-           "hit_rate", "convergence_episode", "average_reward", "summarize"]
+__all__ = ["envs", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
+           "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward", "summarize"]
 __version__ = "0.1.0"
 
 DATA = Path(__file__).resolve().parent.parent / "data"

@@ -12,8 +12,9 @@ import json
 import shlex
 import sys
 
+from .config import PRESETS, Config, field_docs
 from .envs import ENV_IDS
-from .train import PRESETS, Config, field_docs, train
+from .train import train
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -152,8 +153,8 @@ def _train(args: dict, argv) -> int:
 
 
 def _record(args: dict) -> int:
+    from .checkpoints import load_model
     from .record import record_model
-    from .train import load_model
 
     _, _, config = load_model(args["model"])
     env = args["env"]
@@ -188,8 +189,6 @@ def main(argv=None) -> int:
             from .study import run_study
             out = args["out"] or f"data/{args['name']}_study"
             parts = args["parts"].split(",") if args["parts"] else None
-            if args["eval_episodes"] < 0:
-                raise ValueError(f"--eval-episodes must be an integer >= 0, got {args['eval_episodes']}")
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
                                command="python -m msr_tutorial " + shlex.join(argv),
                                eval_episodes=args["eval_episodes"])

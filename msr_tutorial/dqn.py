@@ -4,20 +4,32 @@ One `DQN` object holds all agents' online and target networks (weights [n_agents
 one flat tensor) and a single Adam optimizer. Adam works elementwise, so one optimizer over
 the stacked weights is N independent optimizers; each agent's gradient is the gradient of its
 own loss.
+
+Two ways to take a gradient step, with the same result:
+- `update="autograd"`: `DQN.loss(batch)` is the per-agent TD loss, written as you would write it
+  for one network; `loss.sum().backward()` and `torch.optim.Adam` do the rest. Read this one.
+- `update="fast"` (the default): the same loss with its gradient written out by hand
+  (`QNetwork.backward`) and one fused Adam kernel over the flat weights, 2-3× faster for these
+  small networks (see bench/PROFILE.md). With `fused_adam=False` both give the same numbers
+  bit for bit (tests/test_reference.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch.optim.adam import adam as functional_adam
 
 from .networks import QNetwork
+from .replay import Batch
 
-__all__ = ["ALGOS", "Adam", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "UPDATES", "Adam", "DQN", "linear_epsilon", "td_target"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
+UPDATES = ("fast", "autograd")
+"""How `DQN.update` takes its gradient step: hand-written backward + fused Adam, or autograd."""
 
 
 def linear_epsilon(step: int, start: float, end: float, decay_steps: int) -> float:
@@ -89,23 +101,38 @@ class DQN:
         gamma: discount γ.
         loss: "mse" (the paper's squared TD error) or "huber" (smooth L1).
         max_grad_norm: clip each agent's gradient to this global norm; None = no clipping.
-        fused_adam: torch's fused Adam kernel (one pass over the weights: fast); False: its
-            foreach kernel, which matches the per-layer `torch.optim.Adam` bit for bit.
+        fused_adam: (fast update) torch's fused Adam kernel (one pass over the weights); False:
+            its foreach kernel, which matches `torch.optim.Adam(foreach=True)` bit for bit.
+        update: "fast" or "autograd" (see the module docstring).
     """
 
     def __init__(self, algo: str, seeds, obs_dim: int, n_actions: int, hidden=(64, 64), lr: float = 1e-4,
                  gamma: float = 0.9, loss: str = "mse", max_grad_norm: float | None = None,
-                 fused_adam: bool = True):
-        if algo not in ALGOS:
-            raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
-        if loss not in ("mse", "huber"):
-            raise ValueError(f"loss must be 'mse' or 'huber', got {loss!r}")
+                 fused_adam: bool = True, update: str = "fast"):
+        for value, name, options in ((algo, "algo", ALGOS), (loss, "loss", ("mse", "huber")),
+                                     (update, "update", UPDATES)):
+            if value not in options:
+                raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
         rngs = [np.random.default_rng(np.random.SeedSequence([int(s), 0x5EED])) for s in seeds]
-        self.algo, self.gamma, self.loss, self.max_grad_norm = algo, gamma, loss, max_grad_norm
+        self.algo, self.gamma, self.loss_kind, self.max_grad_norm = algo, gamma, loss, max_grad_norm
+        self.update_kind = update
         self.q_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network.copy_from(self.q_network)
-        self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
+        if update == "autograd":
+            # A Parameter over the same memory as the online network's weights: what Adam steps
+            # is what the network computes with.
+            self.parameters = torch.nn.Parameter(self.q_network.flat)
+            self.optimizer = torch.optim.Adam([self.parameters], lr=lr, foreach=True)
+        else:
+            self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
+
+    @classmethod
+    def from_config(cls, config, seeds, obs_dim: int, n_actions: int) -> DQN:
+        """The learners of a `Config` (algo, network, optimizer, loss) for agents with these seeds."""
+        return cls(config.algo, seeds, obs_dim, n_actions, hidden=config.hidden, lr=config.lr,
+                   gamma=config.gamma, loss=config.loss, max_grad_norm=config.max_grad_norm,
+                   fused_adam=config.fused_adam, update=config.update)
 
     @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
@@ -117,23 +144,49 @@ class DQN:
         """Q(s, ·; θ) per agent: obs [n_agents, obs_dim] → [n_agents, n_actions] float32."""
         return self.q_network(torch.from_numpy(obs).unsqueeze(1)).squeeze(1).numpy()
 
-    @torch.no_grad()
-    def update(self, obs, action, reward, next_obs, terminated) -> np.ndarray:
-        """One gradient step for every agent on its minibatch (numpy arrays [n, b, ...]).
+    def loss(self, batch: Batch) -> torch.Tensor:
+        """Each agent's TD loss on its minibatch, [n_agents], differentiable in the online weights.
 
-        Loss per agent: mean over the batch of (y − Q(s, a; θ))² (or Huber); the gradient is
-        written out (dL/dQ at the taken action, then `QNetwork.backward`). Returns each agent's
-        TD loss [n_agents] (float32).
+        y = r* + γ (1 − terminated) max_a' Q(s', a'; θ⁻)            (eq. 4, DQN and Dueling)
+        y = r* + γ (1 − terminated) Q(s', argmax_a' Q(s', a'; θ); θ⁻)  (eq. 5, Double DQN)
+        loss = mean over the batch of (Q(s, a; θ) − y)²  (or Huber), with r* the stored reward.
         """
-        obs, next_obs = torch.from_numpy(obs), torch.from_numpy(next_obs)
-        action = torch.from_numpy(action).unsqueeze(-1)
-        reward, terminated = torch.from_numpy(reward), torch.from_numpy(terminated)
+        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
+        action = torch.from_numpy(batch.action).unsqueeze(-1)
+        with torch.no_grad():
+            next_q_online = self.q_network(next_obs) if self.algo == "double" else None
+            y = td_target(torch.from_numpy(batch.reward), torch.from_numpy(batch.terminated),
+                          self.target_network(next_obs), self.gamma, next_q_online)
+        q = self.q_network.forward_with(self.parameters, obs).gather(-1, action).squeeze(-1)  # [n, b]
+        if self.loss_kind == "mse":
+            return (q - y).square().mean(dim=1)
+        return F.smooth_l1_loss(q, y, reduction="none").mean(dim=1)
+
+    def update(self, batch: Batch) -> np.ndarray:
+        """One gradient step for every agent on its minibatch; returns each agent's TD loss [n]."""
+        if self.update_kind == "fast":
+            return self._fast_update(batch)
+        self.optimizer.zero_grad()
+        loss = self.loss(batch)
+        loss.sum().backward()  # agents share no weights: each gets the gradient of its own loss
+        if self.max_grad_norm is not None:
+            self._clip_per_agent(self.q_network.views(self.parameters.grad), self.max_grad_norm)
+        self.optimizer.step()
+        return loss.detach().numpy()
+
+    @torch.no_grad()
+    def _fast_update(self, batch: Batch) -> np.ndarray:
+        """`update` with the gradient of `loss` written out: dL/dQ at the taken action, then
+        `QNetwork.backward`, then the fused Adam."""
+        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
+        action = torch.from_numpy(batch.action).unsqueeze(-1)
         next_q_online = self.q_network(next_obs) if self.algo == "double" else None
-        y = td_target(reward, terminated, self.target_network(next_obs), self.gamma, next_q_online)
+        y = td_target(torch.from_numpy(batch.reward), torch.from_numpy(batch.terminated),
+                      self.target_network(next_obs), self.gamma, next_q_online)
         q_all = self.q_network.forward_train(obs)
         diff = q_all.gather(-1, action).squeeze(-1) - y  # [n, b]
         inv_b = 1.0 / diff.shape[1]
-        if self.loss == "mse":
+        if self.loss_kind == "mse":
             per_agent = diff.square().mean(dim=1)
             grad = (diff * 2.0) * inv_b
         else:  # smooth L1 with β = 1
@@ -143,18 +196,20 @@ class DQN:
         grad_q = torch.zeros_like(q_all).scatter_(-1, action, grad.unsqueeze(-1))
         self.q_network.backward(grad_q)
         if self.max_grad_norm is not None:
-            self._clip_per_agent(self.max_grad_norm)
+            self._clip_per_agent(self.q_network.views(self.q_network.grad_flat), self.max_grad_norm)
         self.optimizer.step()
         return per_agent.numpy()
 
-    def _clip_per_agent(self, max_norm: float) -> None:
-        net = self.q_network
-        grads = [g for pair in zip(net.grad_weights, net.grad_biases) for g in pair]
+    @staticmethod
+    @torch.no_grad()
+    def _clip_per_agent(grads: list[torch.Tensor], max_norm: float) -> None:
+        """Scale each agent's gradient (the [n_agents, ...] tensors `grads`) to a global norm ≤ max_norm."""
         sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)
         scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
         for g in grads:
             g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
 
+    @torch.no_grad()
     def sync_target(self) -> None:
         """Hard target update θ⁻ ← θ (every C steps)."""
         self.target_network.copy_from(self.q_network)
@@ -163,6 +218,7 @@ class DQN:
         return {"q_network": self.q_network.flat.clone(), "target_network": self.target_network.flat.clone(),
                 "optimizer": self.optimizer.state_dict()}
 
+    @torch.no_grad()
     def load_state_dict(self, state: dict) -> None:
         self.q_network.flat.copy_(state["q_network"])
         self.target_network.flat.copy_(state["target_network"])

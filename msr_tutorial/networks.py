@@ -4,8 +4,9 @@ One `torch.baddbmm` per layer computes all agents' layers in a single call, so N
 one forward and one backward, not N. Agents never share parameters: agent i's gradient is
 the gradient of its own loss. N = 1 is the plain single-network case.
 
-The backward pass is written out by hand (three lines per layer, below) instead of going
-through autograd, and all parameters live in one flat tensor, so the optimizer updates every
+For the default fast update the backward pass is written out by hand (three lines per layer,
+below) instead of going through autograd (`DQN.loss` is the autograd form), and all parameters
+live in one flat tensor, so the optimizer updates every
 agent's every weight with a handful of elementwise ops. For networks this small, autograd's
 and the per-tensor optimizer's bookkeeping cost more than the arithmetic (see bench/).
 `tests/test_replay_dqn.py` checks these gradients against autograd.
@@ -69,7 +70,7 @@ class QNetwork:
         total += -total % 64  # padding: the fused optimizer kernel then takes no scalar tail
         self.flat = torch.zeros(total)
         self.grad_flat = torch.zeros(total)
-        params, grads = self._views(self.flat), self._views(self.grad_flat)
+        params, grads = self.views(self.flat), self.views(self.grad_flat)
         self.weights, self.biases = params[0::2], params[1::2]
         self.grad_weights, self.grad_biases = grads[0::2], grads[1::2]
         for w, b in zip(self.weights, self.biases):
@@ -78,7 +79,9 @@ class QNetwork:
             b.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, b.shape[1:]) for r in rngs])))
         self._acts: list[torch.Tensor] = []
 
-    def _views(self, flat: torch.Tensor) -> list[torch.Tensor]:
+    def views(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        """`flat` (this network's layout) as [W_0, b_0, W_1, b_1, ...], each [n_agents, in, out] /
+        [n_agents, 1, out]; views, not copies."""
         out, offset = [], 0
         for a, b in self.shapes:
             size = self.n_agents * a * b
@@ -89,6 +92,11 @@ class QNetwork:
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """Q-values, no gradient bookkeeping: obs [n, batch, obs_dim] → [n, batch, n_actions]."""
         return mlp_forward(self.weights, self.biases, obs, self.dueling)
+
+    def forward_with(self, flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values computed from the weights `flat` (e.g. a Parameter that autograd tracks)."""
+        params = self.views(flat)
+        return mlp_forward(params[0::2], params[1::2], obs, self.dueling)
 
     def forward_train(self, obs: torch.Tensor) -> torch.Tensor:
         """Like `__call__`, keeping each layer's input for the next `backward`."""
@@ -112,11 +120,11 @@ class QNetwork:
 
     def agent_params(self, i: int) -> list[torch.Tensor]:
         """Agent i's parameters (copies), [W_0, b_0, W_1, b_1, ...] without the agent axis."""
-        return [p[i].clone() for p in self._views(self.flat)]
+        return [p[i].clone() for p in self.views(self.flat)]
 
     def set_agent_params(self, i: int, params: list[torch.Tensor]) -> None:
         """Overwrite agent i's parameters with `params` (as returned by `agent_params`)."""
-        views = self._views(self.flat)
+        views = self.views(self.flat)
         if len(params) != len(views) or any(p.shape != v.shape[1:] for p, v in zip(params, views)):
             raise ValueError(f"params do not fit this network: shapes {[tuple(p.shape) for p in params]}, "
                              f"expected {[tuple(v.shape[1:]) for v in views]}")

@@ -1,11 +1,15 @@
-"""The trainer reproduces reference record tables exactly: a guard for speed work.
+"""The trainer reproduces reference record tables exactly: a guard for speed work and refactors.
 
-`reference_<algo>.csv.gz` were made by the trainer before the speed work (autograd and a
-per-layer `torch.optim.Adam(foreach=True)`, commit "Review fixes: dueling head ..."). With
-`fused_adam=False` today's trainer (hand-written backward, flat parameters, cached draws)
-reproduces them bit for bit. `reference_fused_<algo>.csv.gz` pin the default (fused Adam,
-whose rounding differs in the last bit) against unintended changes. After an intended change
-of learning, rewrite the fused ones and say so in the commit:
+- `reference_<algo>.csv.gz` were made by the trainer before the speed work (autograd and a
+  per-layer `torch.optim.Adam(foreach=True)`). With `fused_adam=False`, today's fast update
+  (hand-written backward, flat parameters, cached draws) reproduces them bit for bit, and so does
+  `update="autograd"` (`DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam`).
+- `reference_fused_<algo>.csv.gz` pin the default (fused Adam, whose rounding differs in the last
+  bit) against unintended changes.
+- `v1_<name>.csv.gz` were made by version 1 of the package (before the Core v2 restructuring: MSR
+  inside the replay buffer, home-grown batched envs, numpy-dict tables) on the maze, the UAV task
+  and LunarLander (`V1_CONFIGS`); the restructured trainer reproduces them bit for bit.
+After an intended change of learning, rewrite the fused ones and say so in the commit:
     python tests/test_reference.py
 """
 
@@ -21,19 +25,58 @@ DATA = Path(__file__).parent / "data"
 ALGOS = ("dqn", "double", "dueling")
 
 
-def reference_config(algo: str, fused_adam: bool) -> Config:
+def reference_config(algo: str, fused_adam: bool, update: str = "fast") -> Config:
     return Config(algo=algo, seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100,
-                  buffer_size=2000, eps_decay_steps=500, hidden=(16,), fused_adam=fused_adam,
+                  buffer_size=2000, eps_decay_steps=500, hidden=(16,), fused_adam=fused_adam, update=update,
                   max_grad_norm=10.0 if algo == "double" else None, loss="huber" if algo == "dueling" else "mse")
+
+
+def _uav(algo: str, **kw) -> Config:
+    return Config.for_env("uav", algo=algo, seeds=(0, 1), episodes=40, learning_starts=200, eps_decay_steps=1500,
+                          hidden=(16, 16), buffer_size=3000, **kw)
+
+
+V1_CONFIGS = {
+    **{f"uav_{a}": (lambda a=a: _uav(a, msr=True, eta=(2.0,), baseline=True)) for a in ALGOS},
+    "uav_terminal": lambda: _uav("dqn", terminal_scale=1.55),
+    "lunar_dqn": lambda: Config.for_env("lunar", seeds=(0, 1), msr=True, eta=(5.0, 1.0), baseline=True, episodes=6,
+                                        learning_starts=200, eps_decay_steps=600, hidden=(16,), buffer_size=3000),
+    "maze_autograd_ref": lambda: Config(algo="dqn", seeds=(0, 1, 2), msr=True, eta=(2.0, 0.5), baseline=True,
+                                        episodes=50, learning_starts=100, buffer_size=2000, eps_decay_steps=500,
+                                        hidden=(16,), fused_adam=False),
+}
+"""The short runs the v1 trainer made `v1_<name>.csv.gz` with."""
+
+
+def assert_same_table(table, expected):
+    assert list(table.columns) == list(COLUMNS)
+    for col in COLUMNS:
+        np.testing.assert_array_equal(table[col].to_numpy(), expected[col].to_numpy(), err_msg=col)
 
 
 @pytest.mark.parametrize("fused", [False, True], ids=["before-speed-work", "fused"])
 @pytest.mark.parametrize("algo", ALGOS)
 def test_trainer_reproduces_reference_table(algo, fused):
     expected = read_records(DATA / f"reference{'_fused' if fused else ''}_{algo}.csv.gz")
-    table = train(reference_config(algo, fused), progress=False)
-    for col in COLUMNS:
-        np.testing.assert_array_equal(table[col], expected[col], err_msg=col)
+    assert_same_table(train(reference_config(algo, fused), progress=False), expected)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_autograd_update_equals_fast_update_without_fused_adam(algo):
+    """The readable update (autograd, torch.optim.Adam) and the fast one give the same table."""
+    expected = read_records(DATA / f"reference_{algo}.csv.gz")
+    assert_same_table(train(reference_config(algo, False, update="autograd"), progress=False), expected)
+
+
+def test_autograd_update_on_the_maze_with_msr():
+    config = V1_CONFIGS["maze_autograd_ref"]()
+    expected = read_records(DATA / "v1_maze_autograd_ref.csv.gz")
+    assert_same_table(train(Config(**{**config.__dict__, "update": "autograd"}), progress=False), expected)
+
+
+@pytest.mark.parametrize("name", list(V1_CONFIGS))
+def test_trainer_reproduces_version_1(name):
+    assert_same_table(train(V1_CONFIGS[name](), progress=False), read_records(DATA / f"v1_{name}.csv.gz"))
 
 
 if __name__ == "__main__":

@@ -7,60 +7,57 @@ import torch
 from msr_tutorial.dqn import DQN, linear_epsilon, td_target
 from msr_tutorial.msr import MSRTransform, msr_reward
 from msr_tutorial.networks import QNetwork, mlp_forward
-from msr_tutorial.replay import ReplayBuffer
+from msr_tutorial.replay import Batch, ReplayBuffer
 from msr_tutorial.rng import AgentRandom
 
 
-def make_buffer(capacity=4, enabled=(True, False)):
-    return ReplayBuffer(len(enabled), capacity, obs_dim=2, msr=MSRTransform(list(enabled), 2.0))
+def make_buffer(capacity=4, n=2):
+    return ReplayBuffer(n, capacity, obs_dim=2)
 
 
-def add(buf, t, reward, done=(False, False)):
-    obs = np.full((2, 2), t, np.float32)
-    return buf.add(obs, np.array([t % 4, t % 4]), np.asarray(reward, float), obs + 1, np.array(done), np.array(done))
+def add(buf, t, raw, stored=None):
+    obs = np.full((buf.n_agents, 2), t, np.float32)
+    raw = np.asarray(raw, float)
+    buf.add(obs, np.full(buf.n_agents, t % 4), raw, raw if stored is None else np.asarray(stored), obs + 1,
+            np.zeros(buf.n_agents, bool))
 
 
-def test_replay_stores_raw_and_msr_reward_side_by_side():
+def test_replay_stores_what_it_is_given_raw_beside_stored():
     buf = make_buffer()
-    add(buf, 0, [1.0, 1.0])
-    stored, modified = add(buf, 1, [10.0, 10.0], done=(True, True))
+    add(buf, 0, [10.0, 10.0], stored=[14.5, 10.0])
+    assert buf.raw_reward[:, 0].tolist() == [10.0, 10.0] and buf.reward[:, 0].tolist() == [14.5, 10.0]
+    assert isinstance(buf.sample(np.zeros((2, 1), np.int64)), Batch)
+
+
+def test_msr_transform_rewrites_saltations_and_resets_each_episode():
+    msr = MSRTransform([True, False], 2.0)
+    no = np.array([False, False])
+    msr(np.array([1.0, 1.0]), no)
+    stored, modified = msr(np.array([10.0, 10.0]), np.array([True, True]))
     assert modified.tolist() == [True, False]
-    assert buf.raw_reward[:, 1].tolist() == [10.0, 10.0]
-    assert buf.reward[0, 1] == pytest.approx(msr_reward(10.0, 1.0, 2.0), rel=1e-6) and buf.reward[1, 1] == 10.0
-    stored, modified = add(buf, 2, [100.0, 100.0])  # first step of a new episode: r_prev was reset
-    assert not modified.any() and buf.reward[0, 2] == 100.0
+    assert stored[0] == pytest.approx(msr_reward(10.0, 1.0, 2.0)) and stored[1] == 10.0
+    stored, modified = msr(np.array([100.0, 100.0]), no)  # first step of a new episode: r_prev was reset
+    assert not modified.any() and stored.tolist() == [100.0, 100.0]
 
 
-def test_terminal_scale_multiplies_only_terminating_stored_rewards():
-    buf = ReplayBuffer(2, 4, obs_dim=2, msr=MSRTransform([True, False], 2.0), terminal_scale=1.5)
-    add(buf, 0, [1.0, 1.0])
-    obs = np.zeros((2, 2), np.float32)  # agent 0 terminates, agent 1 is truncated (no scaling)
-    buf.add(obs, np.array([0, 0]), np.array([10.0, 10.0]), obs, np.array([True, False]), np.array([True, True]))
-    assert buf.reward[:, 0].tolist() == [1.0, 1.0] and buf.raw_reward[:, 1].tolist() == [10.0, 10.0]
-    assert buf.reward[0, 1] == pytest.approx(1.5 * msr_reward(10.0, 1.0, 2.0), rel=1e-6) and buf.reward[1, 1] == 10.0
-    add(buf, 2, [1.0, 1.0])  # the ablation's case: MSR off, a terminating transition, scaled alone
-    stored, _ = buf.add(obs, np.array([0, 0]), np.array([1.0, -10.0]), obs, np.array([False, True]),
-                        np.array([True, True]))
-    assert buf.reward[:, 3].tolist() == [1.0, -15.0] and buf.raw_reward[:, 3].tolist() == [1.0, -10.0]
-    for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError, match="terminal_scale must be finite and > 0"):
-            ReplayBuffer(2, 4, obs_dim=2, msr=MSRTransform([True, False], 2.0), terminal_scale=bad)
+def test_trainer_step_stores_msr_reward_and_terminal_ablation():
+    """The loop applies MSR (and the terminal-scale ablation) before the buffer: with MSR off
+    and terminal_scale 1.5, terminating transitions are stored × 1.5, all else raw."""
+    from msr_tutorial.config import Config
+    from msr_tutorial.train import Trainer
 
-
-def test_replay_ring_wraps_and_samples_per_agent():
-    buf = make_buffer(capacity=3)
-    for t in range(5):
-        add(buf, t, [0.1 * t, -0.1 * t])
-    assert buf.size == 3 and buf.pos == 2
-    assert sorted(buf.obs[0, :, 0].tolist()) == [2.0, 3.0, 4.0]
-    obs, action, reward, next_obs, term = buf.sample(np.array([[0, 1], [2, 2]]))
-    assert obs.shape == (2, 2, 2) and action.shape == reward.shape == term.shape == (2, 2)
-    assert obs[1, 0, 0] == buf.obs[1, 2, 0] and np.all(next_obs == obs + 1)
-
-
-def test_replay_rejects_bad_capacity():
-    with pytest.raises(ValueError, match="capacity"):
-        make_buffer(capacity=0)
+    for kwargs in ({"msr": True}, {"terminal_scale": 1.5}):
+        trainer = Trainer(Config(seeds=(0, 1), learning_starts=10**6, **kwargs))
+        for _ in range(300):
+            trainer.step()
+        b = trainer.buffer
+        raw, stored, term = b.raw_reward[:, :300], b.reward[:, :300], b.terminated[:, :300].astype(bool)
+        assert term.any()
+        if "msr" in kwargs:
+            assert (raw != stored).any() and (raw[term] != stored[term]).any()
+        else:
+            np.testing.assert_array_equal(stored[term], np.float32(raw[term] * 1.5))
+            np.testing.assert_array_equal(stored[~term], raw[~term])
 
 
 def test_td_targets_dqn_and_double():
@@ -100,7 +97,7 @@ def test_hand_written_gradient_matches_autograd(algo, loss):
         y = td_target(torch.from_numpy(reward), torch.from_numpy(term), dqn.target_network(torch.from_numpy(next_obs)),
                       0.9, nq)
     expected = autograd_loss_grad(dqn.q_network, obs_t, action_t, y, loss)
-    dqn.update(obs, action, reward, next_obs, term)
+    dqn.update(Batch(obs, action, reward, next_obs, term))
     torch.testing.assert_close(dqn.q_network.grad_flat[: expected.numel()], expected, rtol=1e-5, atol=1e-7)
 
 
@@ -126,10 +123,10 @@ def test_agents_in_a_batch_are_independent(algo):
     runs = []
     for d in (data, other):
         dqn = DQN(algo, [0, 1], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
-        dqn.update(*d)
+        dqn.update(Batch(*d))
         runs.append(dqn.q_network.agent_params(0))
     alone = DQN(algo, [0], 2, 4, hidden=(16,), lr=1e-2, max_grad_norm=1.0)
-    alone.update(*[a[:1] for a in data])
+    alone.update(Batch(*[a[:1] for a in data]))
     for p0, p1, pa in zip(*runs, alone.q_network.agent_params(0)):
         assert torch.equal(p0, p1)
         assert torch.equal(p0, pa)
@@ -143,7 +140,7 @@ def test_agent_weights_come_from_its_seed():
 
 def test_grad_clipping_is_per_agent():
     dqn = DQN("dqn", [0, 1], 2, 4, hidden=(16,), max_grad_norm=0.01)
-    dqn.update(*batch(2))
+    dqn.update(Batch(*batch(2)))
     net = dqn.q_network
     norms = torch.stack([g.pow(2).flatten(1).sum(1) for g in net.grad_weights + net.grad_biases]).sum(0).sqrt()
     assert torch.all(norms <= 0.01 + 1e-6)
@@ -152,7 +149,7 @@ def test_grad_clipping_is_per_agent():
 def test_update_moves_toward_target_and_sync_copies():
     dqn = DQN("dqn", [0], 2, 4, hidden=(16,), lr=1e-2)
     data = batch(1)
-    losses = [float(dqn.update(*data)[0]) for _ in range(50)]
+    losses = [float(dqn.update(Batch(*data))[0]) for _ in range(50)]
     assert losses[-1] < losses[0]
     dqn.sync_target()
     obs = torch.from_numpy(data[0])

@@ -15,7 +15,7 @@ QUICK = dict(episodes=30, learning_starts=100, buffer_size=2000, eps_decay_steps
 def assert_tables_equal(a, b):
     assert list(a) == list(b) == list(COLUMNS)
     for col in COLUMNS:
-        np.testing.assert_array_equal(a[col], b[col], err_msg=col)
+        np.testing.assert_array_equal(np.asarray(a[col]), np.asarray(b[col]), err_msg=col)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,123 @@
+"""Files of a training run besides its tables: resumable checkpoints and one model file per agent.
+
+- `checkpoint.pt` (in a run's out_dir, every `checkpoint_every` steps, removed when the run
+  completes): the whole `Trainer` state, so `train(..., resume=True)` continues exactly.
+- `<agent>.pt` (`save_models`, `train --save-model DIR`): one agent's Q-network as it was when it
+  finished its episodes, with its config and spec; `load_model` reads it back weights-only (plain
+  tensors and containers, nothing that runs code).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+from pathlib import Path
+
+import torch
+
+from .config import Config
+from .dqn import DQN
+from .records import atomic_write_bytes
+
+__all__ = ["MODEL_FORMAT", "save_checkpoint", "load_checkpoint", "save_models", "load_model", "saved_config",
+           "check_writable"]
+
+MODEL_FORMAT = "msr_tutorial.model/1"
+
+_TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "msr", "buffer", "rand", "obs", "global_step",
+                  "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows",
+                  "final_params")
+"""Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
+
+
+def _torch_bytes(obj) -> bytes:
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
+def save_checkpoint(trainer, path: Path) -> None:
+    """Write the trainer's whole state to `path` (atomically)."""
+    state = {"config": dataclasses.asdict(trainer.config),
+             "trainer": {k: getattr(trainer, k) for k in _TRAINER_STATE},
+             "dqn": trainer.dqn.state_dict()}
+    atomic_write_bytes(path, _torch_bytes(state))
+
+
+def saved_config(fields: dict, where: Path) -> dict:
+    """A saved config as JSON, a field it lacks at its default; a clear error if it cannot be read."""
+    unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(Config)})
+    if unknown:
+        raise ValueError(f"{where} was written by another version of msr_tutorial: unknown config fields "
+                         f"{unknown}; start afresh in another out_dir")
+    try:
+        return json.loads(json.dumps(dataclasses.asdict(Config(**fields))))
+    except ValueError as e:
+        raise ValueError(f"{where} holds a config this version rejects ({e}); start afresh in another out_dir") \
+            from None
+
+
+def load_checkpoint(path: Path, config: Config):
+    """The `Trainer` saved at `path`, which must have been made with `config`."""
+    from .train import Trainer
+
+    state = torch.load(path, weights_only=False)
+    if saved_config(state["config"], path) != saved_config(dataclasses.asdict(config), path):
+        raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
+                         f"arguments, or start afresh in another out_dir")
+    trainer = Trainer.__new__(Trainer)
+    trainer.__dict__.update(state["trainer"])
+    trainer.config = config
+    trainer.dqn = DQN.from_config(config, [s["seed"] for s in trainer.specs], trainer.obs_dim, trainer.n_actions)
+    trainer.dqn.load_state_dict(state["dqn"])
+    return trainer
+
+
+def save_models(trainer, directory: str | os.PathLike) -> list[Path]:
+    """Save each agent's Q-network (as it was when it finished its episodes) to DIR/<agent>.pt.
+
+    A file holds the run's config, the agent's spec and its weights: a few hundred KB at most.
+    """
+    directory = Path(directory)
+    check_writable(directory)
+    paths = []
+    for i, spec in enumerate(trainer.specs):
+        params = trainer.final_params.get(i) or trainer.dqn.q_network.agent_params(i)
+        model = {"format": MODEL_FORMAT, "config": dataclasses.asdict(trainer.config), "agent": spec,
+                 "obs_dim": trainer.obs_dim, "n_actions": trainer.n_actions,
+                 "episodes": int(trainer.episode_count[i]), "params": params}
+        paths.append(directory / f"{spec['agent']}.pt")
+        atomic_write_bytes(paths[-1], _torch_bytes(model))
+    return paths
+
+
+def load_model(path: str | os.PathLike):
+    """Load a model saved by `save_models`: returns (DQN with one agent, agent spec, Config)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no model file at {path}: train with --save-model to make one")
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception as e:  # not a torch file, or one holding more than tensors and containers
+        raise ValueError(f"{path} is not a model saved by msr_tutorial: {str(e).splitlines()[0]}") from None
+    if not isinstance(state, dict) or state.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path} is not a model saved by msr_tutorial (format {MODEL_FORMAT})")
+    config = Config(**state["config"])
+    spec = state["agent"]
+    dqn = DQN.from_config(config, [spec["seed"]], state["obs_dim"], state["n_actions"])
+    dqn.q_network.set_agent_params(0, state["params"])
+    dqn.sync_target()
+    return dqn, spec, config
+
+
+def check_writable(out: Path) -> None:
+    """Make `out` if needed; a clear error if files cannot be written there."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"out_dir {str(out)!r} is not writable: {e.strerror or e}") from None
