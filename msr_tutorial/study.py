@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import count
+from .config import Config
 from .dqn import ALGOS
-from .train import Config, train
+from .train import train
 
 __all__ = ["STUDIES", "UAV_TERMINAL_GAIN", "terminal_gain", "study_parts", "run_study"]
 
@@ -38,27 +40,28 @@ UAV_TERMINAL_GAIN = 1.55
 def terminal_gain(env: str = "uav", eta: float = 2.0, n_envs: int = 64, steps: int = 5000, seed: int = 0):
     """Median r*/r that MSR gives terminating transitions, measured under a uniform random policy.
 
-    Runs `n_envs` copies of `env` for `steps` steps and applies `msr_reward` to each terminal
-    reward with the previous step's raw reward. Returns (median, number of terminal transitions).
+    Runs `n_envs` copies of `env` for `steps` steps (`rollouts.rollout`, env i reset with seed
+    `seed·n_envs + i`, finished envs restarted) and applies `msr_reward` to each terminal reward
+    with the previous step's raw reward (none at an episode's first step). Returns (median,
+    number of terminal transitions with a nonzero reward).
     """
-    from .envs import make_batched
+    from .envs import make_env
     from .msr import msr_reward
+    from .rollouts import rollout
 
-    batch = make_batched(env, n_envs)
+    vec = make_env(env, n_envs)
     rng = np.random.default_rng(seed)
-    batch.reset(list(range(seed * n_envs, (seed + 1) * n_envs)))
-    prev, ratios = np.full(n_envs, np.nan), []
-    for _ in range(steps):
-        _, r, term, trunc, _ = batch.step(rng.integers(0, batch.single_action_space.n, n_envs))
-        stored = msr_reward(r, prev, eta)
-        hit = term & (r != 0)
-        ratios.extend(stored[hit] / r[hit])
-        done = term | trunc
-        prev = np.where(done, np.nan, r)
-        batch.reset_done(done)
-    if not ratios:
+    try:
+        episodes = rollout(vec, lambda obs, active: rng.integers(0, vec.single_action_space.n, n_envs),
+                           range(seed * n_envs, (seed + 1) * n_envs), steps=steps)
+    finally:
+        vec.close()
+    ends = [e.raw_rewards for e in episodes if e.terminated and e.raw_rewards[-1] != 0]
+    if not ends:
         raise ValueError(f"no terminal transition with a nonzero reward in {steps} steps of {env!r}")
-    return float(np.median(ratios)), len(ratios)
+    r = np.array([x[-1] for x in ends])
+    prev = np.array([x[-2] if len(x) > 1 else np.nan for x in ends])
+    return float(np.median(msr_reward(r, prev, eta) / r)), len(r)
 
 
 def _uav(algo: str) -> Config:
@@ -99,8 +102,7 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
     episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
     that file exists already with that many episodes; 0 skips the evaluation.
     """
-    if not (isinstance(eval_episodes, int) and not isinstance(eval_episodes, bool) and eval_episodes >= 0):
-        raise ValueError(f"eval_episodes must be an integer >= 0, got {eval_episodes!r}")
+    count(eval_episodes, "eval_episodes", 0)
     all_parts = study_parts(name)
     parts = list(all_parts) if not parts else list(parts)
     unknown = [p for p in parts if p not in all_parts]
@@ -114,11 +116,12 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
         eval_file = out_dir / "greedy_eval.csv.gz"
         if eval_episodes and eval_file.exists():
             from .evaluate import read_eval
-            if read_eval(eval_file)["eval_episode"].max(initial=0) != eval_episodes:
+            done = read_eval(eval_file)["eval_episode"]
+            if done.empty or done.max() != eval_episodes:
                 eval_file.unlink()  # made with another episode count: redo it
         if eval_episodes and not eval_file.exists():
             from .evaluate import evaluate_models, write_eval
-            agents = dict.fromkeys(tables[part]["agent"].tolist())
+            agents = tables[part]["agent"].unique()
             write_eval(eval_file, evaluate_models([out_dir / "models" / f"{a}.pt" for a in agents], eval_episodes))
     return tables
 

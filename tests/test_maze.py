@@ -1,5 +1,6 @@
 """Tests of the Fig. 2 maze (§3.1): Gymnasium conformance, hand-checked dynamics, the batched
-form against the reference env, and value iteration on the exact tabular MDP."""
+form (a Gymnasium VectorEnv) against the reference env, value iteration on the exact tabular MDP,
+and `make_env` (our vector envs, LunarLander's sync vector env)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode, VectorEnv
 
+from msr_tutorial.envs import ENV_IDS, make_env, success_of
 from msr_tutorial.envs.maze import DEFAULT_LAYOUT, BatchedGridMaze, GridMaze
 
 UP, DOWN, LEFT, RIGHT = range(4)
@@ -58,12 +61,12 @@ def test_batched_matches_reference_envs_step_for_step(random_start):
     n, kwargs = 6, {"random_start": random_start, "max_steps": 15}
     refs = [GridMaze(**kwargs) for _ in range(n)]
     batched = BatchedGridMaze(n, **kwargs)
-    obs = batched.reset(list(range(n)))
+    obs, _ = batched.reset(seed=list(range(n)))
     np.testing.assert_array_equal(obs, np.stack([env.reset(seed=i)[0] for i, env in enumerate(refs)]))
     actions_rng, n_ends = np.random.default_rng(0), 0
     for t in range(400):
         if t == 200:  # a full unseeded reset continues every env's generator
-            obs = batched.reset()
+            obs, _ = batched.reset()
             np.testing.assert_array_equal(obs, np.stack([env.reset()[0] for env in refs]))
         actions = actions_rng.integers(0, 4, n)
         obs, reward, terminated, truncated, info = batched.step(actions)
@@ -73,17 +76,19 @@ def test_batched_matches_reference_envs_step_for_step(random_start):
         np.testing.assert_array_equal(terminated, [r[2] for r in ref])
         np.testing.assert_array_equal(truncated, [r[3] for r in ref])
         np.testing.assert_array_equal(info["success"], [r[4]["success"] for r in ref])
+        assert info["_success"].all()
         done = terminated | truncated
         n_ends += done.sum()
-        obs = batched.reset_done(done)
+        if done.any():
+            obs, _ = batched.reset(options={"reset_mask": done})
         for i in np.flatnonzero(done):
             np.testing.assert_array_equal(obs[i], refs[i].reset()[0])
     assert n_ends > 100 and obs.dtype == np.float32 and reward.dtype == np.float64
 
 
 def test_batched_is_picklable_and_resumes_identically():
-    env = BatchedGridMaze(3, random_start=True)
-    env.reset([1, 2, 3])
+    env = gym.make_vec("msr_tutorial/GridMaze-v0", num_envs=3, random_start=True)
+    env.reset(seed=[1, 2, 3])
     clone = pickle.loads(pickle.dumps(env))
     actions = np.array([RIGHT, DOWN, LEFT])
     for _ in range(30):
@@ -91,7 +96,9 @@ def test_batched_is_picklable_and_resumes_identically():
         for x, y in zip(a[:4], b[:4]):
             np.testing.assert_array_equal(x, y)
         done = a[2] | a[3]
-        np.testing.assert_array_equal(env.reset_done(done), clone.reset_done(done))
+        if done.any():
+            np.testing.assert_array_equal(env.reset(options={"reset_mask": done})[0],
+                                          clone.reset(options={"reset_mask": done})[0])
 
 
 def test_outer_wall_keeps_position_and_reward():
@@ -206,11 +213,11 @@ def test_bad_actions_raise():
         with pytest.raises(ValueError, match="action"):
             env.step(action)
     batched = BatchedGridMaze(2)
-    batched.reset([0, 1])
+    batched.reset(seed=[0, 1])
     for actions in ([0, 4], [0], [[0, 1]], [0.0, 1.0]):
         with pytest.raises(ValueError, match="actions"):
             batched.step(np.array(actions))
-    with pytest.raises(ValueError, match="n_envs"):
+    with pytest.raises(ValueError, match="num_envs"):
         BatchedGridMaze(0)
 
 
@@ -228,3 +235,98 @@ def test_render_rgb_and_ansi():
     text.reset(seed=0)
     grid = text.render().splitlines()
     assert grid[0][0] == "A" and grid[7][7] == "G" and grid[1][1] == "#" and len(grid) == 8
+
+
+def test_make_vec_gives_the_batched_vector_env():
+    for mode in ("vector_entry_point", None):  # our ids default to their vector entry point
+        env = gym.make_vec("msr_tutorial/GridMaze-v0", num_envs=5, vectorization_mode=mode, max_steps=7,
+                           random_start=True)
+        assert type(env) is BatchedGridMaze and isinstance(env, VectorEnv)
+        assert env.num_envs == 5 and env.maze.max_steps == 7 and env.maze.random_start
+        assert env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
+        assert env.single_observation_space == gym.spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        assert env.single_action_space == gym.spaces.Discrete(4)
+        assert env.observation_space.shape == (5, 2) and env.action_space == gym.spaces.MultiDiscrete([4] * 5)
+    assert type(make_env("maze", 3, {"layout": ("S.", ".G")})) is BatchedGridMaze
+
+
+def test_reset_seeds_like_gymnasium():
+    env, refs = BatchedGridMaze(3, random_start=True), [GridMaze(random_start=True) for _ in range(3)]
+    obs, info = env.reset(seed=10)  # an int seeds env i with 10 + i
+    np.testing.assert_array_equal(obs, [r.reset(seed=10 + i)[0] for i, r in enumerate(refs)])
+    assert info == {}
+    obs, _ = env.reset(seed=[None, 4, None])  # None keeps that env's generator
+    np.testing.assert_array_equal(obs, [refs[0].reset()[0], refs[1].reset(seed=4)[0], refs[2].reset()[0]])
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=-1)
+
+
+def test_reset_mask_restarts_only_the_masked_envs():
+    env, refs = BatchedGridMaze(4, random_start=True), [GridMaze(random_start=True) for _ in range(4)]
+    env.reset(seed=[0, 1, 2, 3])
+    for i, r in enumerate(refs):
+        r.reset(seed=i)
+    actions = np.array([RIGHT, DOWN, RIGHT, DOWN])
+    obs = env.step(actions)[0]
+    for r, a in zip(refs, actions):
+        r.step(int(a))
+    mask = np.array([True, False, True, False])
+    new, _ = env.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(new[~mask], obs[~mask])  # the others keep their state
+    for i in np.flatnonzero(mask):  # the masked ones start again, continuing their generators
+        np.testing.assert_array_equal(new[i], refs[i].reset()[0])
+    assert (env._elapsed == [0, 1, 0, 1]).all()
+    for bad in (np.zeros(4, bool), np.array([1, 0, 1, 0]), np.ones(3, bool), [True] * 4):
+        with pytest.raises(ValueError, match="reset_mask"):
+            env.reset(options={"reset_mask": bad})
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options={"position": (0, 0)})
+
+
+def test_make_env_gives_a_sync_vector_env_without_autoreset_for_other_envs():
+    env = make_env("lunar", 3)
+    assert isinstance(env, gym.vector.SyncVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
+    refs = [gym.make(ENV_IDS["lunar"]) for _ in range(3)]  # what the trainer used to step in a loop
+    obs, _ = env.reset(seed=[7, 8, 9])
+    np.testing.assert_array_equal(obs, [r.reset(seed=7 + i)[0] for i, r in enumerate(refs)])
+    rng, n_ends = np.random.default_rng(0), 0
+    for _ in range(300):
+        actions = rng.integers(0, 4, 3)
+        obs, reward, terminated, truncated, info = env.step(actions)
+        ref = [r.step(int(a)) for r, a in zip(refs, actions)]
+        assert obs.dtype == np.float32 and reward.dtype == np.float64
+        np.testing.assert_array_equal(obs, [x[0] for x in ref])
+        np.testing.assert_array_equal(reward, [x[1] for x in ref])
+        np.testing.assert_array_equal(terminated, [x[2] for x in ref])
+        np.testing.assert_array_equal(truncated, [x[3] for x in ref])
+        assert not success_of(info, 3).any()  # LunarLander reports no success
+        done = terminated | truncated
+        n_ends += done.sum()
+        if done.any():
+            obs, _ = env.reset(options={"reset_mask": done})
+            for i in np.flatnonzero(done):
+                np.testing.assert_array_equal(obs[i], refs[i].reset()[0])
+    assert n_ends > 3
+    env.close()
+
+
+def test_success_of_reads_the_mask():
+    assert success_of({}, 2).tolist() == [False, False]
+    info = {"success": np.array([True, True, False]), "_success": np.array([True, False, True])}
+    assert success_of(info, 3).tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize("args, match", [
+    (("nope", 2), "env must be one of"),
+    (("maze", 0), "n_envs must be an integer >= 1"),
+    (("maze", 2, {"colour": 1}), "env_kwargs .* do not fit env 'maze'"),
+    (("maze", 2, {"max_steps": 0}), "max_steps must be an integer >= 1"),
+    (("lunar", 1, {"colour": 1}), "env_kwargs .* do not fit env 'lunar'"),
+    (("CarRacing-v3", 1), "must have a Discrete action space"),
+])
+def test_make_env_errors_are_one_line(args, match):
+    with pytest.raises(ValueError, match=match) as e:
+        make_env(*args)
+    assert "\n" not in str(e.value)

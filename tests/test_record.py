@@ -9,19 +9,20 @@ import pytest
 
 from msr_tutorial import Config, msr_reward, select
 from msr_tutorial.__main__ import main
+from msr_tutorial.checkpoints import save_models
 from msr_tutorial.envs.maze import GridMaze
 from msr_tutorial.envs.uav import DEFAULT_OBSTACLES, UAVSearch
 from msr_tutorial.record import (
     FRAME_DOWNSCALE,
     Recorder,
     check_scene_env,
-    greedy_rollouts,
     make_blueprint,
     read_recording,
     record_model,
     rollouts_from_recording,
+    scene_for,
 )
-from msr_tutorial.train import Trainer, save_models
+from msr_tutorial.train import Trainer
 
 CONFIG = Config(seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100, buffer_size=2000,
                 eps_decay_steps=500, hidden=(16,))
@@ -130,7 +131,7 @@ def test_rollouts_read_back_match_a_fresh_rollout(run, tmp_path):
     trainer, _, _, recorder = run
     back = rollouts_from_recording(recorder.path, "dqn_msr2_s0")
     assert [r["episode"] for r in back] == [20, 40, 60]
-    (fresh,) = greedy_rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], episode=60)
+    (fresh,) = scene_for("maze").rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], stage=60)
     np.testing.assert_array_equal(back[-1]["positions"], fresh.positions)
     np.testing.assert_allclose(back[-1]["raw"], fresh.raw_rewards)
     np.testing.assert_array_equal(back[-1]["saltation"], fresh.saltation)
@@ -138,7 +139,7 @@ def test_rollouts_read_back_match_a_fresh_rollout(run, tmp_path):
 
 def test_greedy_rollout_length_and_end(run):
     trainer = run[0]
-    (r,) = greedy_rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], episode=60)
+    (r,) = scene_for("maze").rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], stage=60)
     assert 1 <= r.steps <= 100 and len(r.positions) == r.steps + 1 and r.q_values.shape == (r.steps, 4)
     assert r.success == (tuple(r.positions[-1]) == (7, 7))
 
@@ -304,3 +305,100 @@ def test_lunar_rewards_replay_and_saltations(lunar_run):
             assert r["raw"].sum() == pytest.approx(sum(rewards))
             np.testing.assert_allclose(r["states"][-1], obs, atol=1e-6)
             assert_saltation_marks(r, 5.0)
+
+
+# rollouts.rollout: the one episode loop behind evaluation, recordings and studies
+
+
+def test_rollout_runs_each_env_for_one_episode_like_separate_envs():
+    """Sync vector env (LunarLander): episodes of different lengths, each equal to a plain env's."""
+    import gymnasium as gym
+
+    from msr_tutorial.rollouts import rollout
+
+    rng = np.random.default_rng(3)
+    episodes = rollout("lunar", lambda obs, active: rng.integers(0, 4, len(obs)), [10, 11, 12],
+                       frame_every=5, frame_downscale=FRAME_DOWNSCALE, render_mode="rgb_array")
+    assert len({e.steps for e in episodes}) > 1  # finished envs were stepped on, their outputs ignored
+    replay = np.random.default_rng(3)
+    actions = [replay.integers(0, 4, 3) for _ in range(max(e.steps for e in episodes))]
+    for i, e in enumerate(episodes):
+        env = gym.make("LunarLander-v3")
+        obs = [env.reset(seed=10 + i)[0]]
+        rewards = []
+        for t in range(e.steps):
+            o, r, terminated, truncated, _ = env.step(int(actions[t][i]))
+            obs.append(o)
+            rewards.append(r)
+        assert terminated or truncated
+        assert (e.env_index, e.env_seed, e.terminated, e.truncated) == (i, 10 + i, terminated, truncated)
+        np.testing.assert_array_equal(e.obs, obs)
+        np.testing.assert_array_equal(e.raw_rewards, rewards)
+        np.testing.assert_array_equal(e.actions, [a[i] for a in actions[: e.steps]])
+        assert e.raw_return == sum(rewards, 0.0) and not e.success and e.values is None
+        assert sorted(e.frames) == sorted({0, e.steps} | set(range(0, e.steps, 5)))
+        assert e.frames[0].shape == (200, 300, 3) and e.frames[0].dtype == np.uint8
+
+
+def test_rollout_for_a_number_of_steps_restarts_finished_envs():
+    from msr_tutorial.envs import make_env
+    from msr_tutorial.rollouts import rollout
+
+    env = make_env("maze", 2, {"random_start": True, "max_steps": 6})
+    rng = np.random.default_rng(0)
+    episodes = rollout(env, lambda obs, active: (rng.integers(0, 4, 2), obs.copy()), [4, 5], steps=40,
+                       observe=lambda e, obs: {"positions": e.positions})
+    refs, replay = [GridMaze(random_start=True, max_steps=6) for _ in range(2)], np.random.default_rng(0)
+    actions = [replay.integers(0, 4, 2) for _ in range(40)]
+    for i, ref in enumerate(refs):
+        mine = [e for e in episodes if e.env_index == i]
+        assert sum(e.steps for e in mine) == 40 and [e.env_seed for e in mine] == [4 + i] + [None] * (len(mine) - 1)
+        t, obs = 0, ref.reset(seed=4 + i)[0]
+        for e in mine:
+            np.testing.assert_array_equal(e.obs[0], obs)
+            np.testing.assert_array_equal(e.state["positions"][0], ref.unwrapped._pos)
+            np.testing.assert_array_equal(e.values, e.obs[:-1])  # what the policy returned beside its actions
+            for k in range(e.steps):
+                obs, r, terminated, truncated, info = ref.step(int(actions[t][i]))
+                t += 1
+                assert e.raw_rewards[k] == r and (e.obs[k + 1] == obs).all()
+                np.testing.assert_array_equal(e.state["positions"][k + 1], ref.unwrapped._pos)
+            ended = terminated or truncated
+            assert (e.terminated, e.truncated, e.success) == ((terminated, truncated, info["success"]) if ended
+                                                              else (False, False, False))
+            if ended:
+                obs = ref.reset()[0]
+    env.close()
+
+
+def test_rollout_rejects_bad_arguments():
+    from msr_tutorial.envs import make_env
+    from msr_tutorial.rollouts import rollout
+
+    def policy(obs, active):
+        return np.zeros(len(obs), np.int64)
+
+    with pytest.raises(ValueError, match="frame_every needs envs made with render_mode"):
+        rollout("maze", policy, [0], frame_every=2)
+    with pytest.raises(ValueError, match="seeds must have one entry per env"):
+        rollout(make_env("maze", 2), policy, [0])
+    with pytest.raises(ValueError, match="steps must be an integer"):
+        rollout("maze", policy, [0], steps=0)
+
+
+def test_log_training_takes_a_dataframe_or_a_dict_of_columns(run, tmp_path):
+    import rerun as rr
+
+    from msr_tutorial.record import log_training
+
+    _, table, entities, _ = run
+    rec = rr.RecordingStream("msr_tutorial_test")
+    rec.save(tmp_path / "dict.rrd")
+    log_training(rec, {c: np.asarray(table[c]) for c in table})
+    rec.disconnect()
+    again = read_recording(tmp_path / "dict.rrd")
+    for entity in ("/agents/dqn_s1/charts/episodic_return", "/agents/dqn_msr2_s0/msr/modified_share"):
+        (episodes, values), (truth_episodes, truth) = (column(e[entity], "Scalars:scalars", "episode")
+                                                       for e in (again, entities))
+        np.testing.assert_array_equal(episodes, truth_episodes)
+        assert values == truth

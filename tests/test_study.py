@@ -43,6 +43,26 @@ def test_uav_terminal_gain_is_msr_measured_factor():
     assert study.terminal_gain("maze", 2.0, n_envs=8, steps=300)[0] > 1  # a goal or wall: magnified
 
 
+def test_terminal_gain_is_what_v1_measured():
+    """The value the v1 code gave (one seed, a short run): the rollout loop changed nothing."""
+    assert study.terminal_gain("uav", 2.0, n_envs=16, steps=500) == (1.5464368573734608, 762)
+
+
+def test_evaluate_models_reproduces_the_v1_evaluation():
+    """tests/data/v1_eval_uav.csv.gz: `write_eval(path, evaluate_models([the two committed UAV
+    models], 10))` with the v1 code."""
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    models = [Path("data/models/uav_dqn_msr/dqn_msr2_s0.pt"), Path("data/models/uav_dqn_msr/dqn_s0.pt")]
+    root = Path(__file__).parent.parent
+    table, truth = evaluate_models([root / m for m in models], 10), read_eval(data / "v1_eval_uav.csv.gz")
+    assert list(table.columns) == list(truth.columns)
+    for c in truth:
+        mine, theirs = np.asarray(table[c]), np.asarray(truth[c])
+        assert mine.dtype == theirs.dtype and np.array_equal(mine, theirs, equal_nan=mine.dtype.kind == "f"), c
+
+
 def test_lunar_study_is_fig_8_and_9():
     parts = study.study_parts("lunar")
     main, sweep = parts["dqn"], parts["eta_sweep"]
@@ -65,8 +85,8 @@ def test_study_evaluates_each_agent_greedily_once(tmp_path, monkeypatch):
     again = evaluate_models([tmp_path / "a" / "models" / "dqn_s1.pt"], episodes=7)
     assert np.array_equal(again["raw_return"], table["raw_return"][7:])  # greedy and seeded: repeatable
     summary = eval_summary(table, solved=0.0)
-    assert summary["dqn_s0"]["episodes"] == 7 and 0 <= summary["dqn_s0"]["solved_share"] <= 1
-    assert summary["dqn_s0"]["mean_return"] == pytest.approx(table["raw_return"][:7].mean())
+    assert summary.loc["dqn_s0", "episodes"] == 7 and 0 <= summary.loc["dqn_s0", "solved_share"] <= 1
+    assert summary.loc["dqn_s0", "mean_return"] == pytest.approx(table["raw_return"][:7].mean())
     study.run_study("tiny", tmp_path, progress=False, eval_episodes=3)  # another count: evaluated again
     assert read_eval(tmp_path / "a" / "greedy_eval.csv.gz")["eval_episode"].max() == 3
 
@@ -82,11 +102,11 @@ def test_lunar_success_is_solved(tmp_path, monkeypatch):
 def test_evaluate_rejects_bad_input(tmp_path):
     with pytest.raises(FileNotFoundError, match="no model file"):
         evaluate_models([tmp_path / "missing.pt"])
-    with pytest.raises(ValueError, match="episodes must be an integer > 0"):
+    with pytest.raises(ValueError, match="episodes must be an integer >= 1"):
         evaluate_models([tmp_path / "missing.pt"], episodes=0)
     with pytest.raises(ValueError, match="at least one model"):
         evaluate_models([])
-    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+    with pytest.raises(ValueError, match="seed must be an integer in"):
         evaluate_models([tmp_path / "missing.pt"], seed=-1)
     with pytest.raises(ValueError, match="eval_episodes must be an integer >= 0"):
         study.run_study("uav", tmp_path, eval_episodes=-1)

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
 
+from msr_tutorial.envs import make_env
 from msr_tutorial.envs.uav import DEFAULT_OBSTACLES, BatchedUAVSearch, UAVSearch, UAVSpec, radar
 
 KEEP, CW, CCW = range(3)
@@ -61,38 +63,39 @@ def test_batched_matches_reference_envs_step_for_step():
     n, kwargs = 8, {"max_steps": 25}
     refs = [UAVSearch(**kwargs) for _ in range(n)]
     batched = BatchedUAVSearch(n, **kwargs)
-    obs = batched.reset(list(range(n)))
-    np.testing.assert_allclose(obs, np.stack([env.reset(seed=i)[0] for i, env in enumerate(refs)]), atol=1e-6)
+    obs, _ = batched.reset(seed=list(range(n)))
+    np.testing.assert_array_equal(obs, np.stack([env.reset(seed=i)[0] for i, env in enumerate(refs)]))
     actions_rng, n_ends, n_success = np.random.default_rng(0), 0, 0
     for t in range(400):
         if t == 200:  # a full unseeded reset continues every env's generator
-            obs = batched.reset()
-            np.testing.assert_allclose(obs, np.stack([env.reset()[0] for env in refs]), atol=1e-6)
+            obs, _ = batched.reset()
+            np.testing.assert_array_equal(obs, np.stack([env.reset()[0] for env in refs]))
         # mostly seek the target, so that episodes end in captures as well as crashes
         actions = np.array([seek(o, batched.uav) if actions_rng.random() < 0.7 else actions_rng.integers(3)
                             for o in obs])
         obs, reward, terminated, truncated, info = batched.step(actions)
         ref = [env.step(int(a)) for env, a in zip(refs, actions)]
-        np.testing.assert_allclose(obs, np.stack([r[0] for r in ref]), atol=1e-6)
-        np.testing.assert_allclose(reward, [r[1] for r in ref], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(obs, np.stack([r[0] for r in ref]))  # bit for bit: evaluation relies on it
+        np.testing.assert_array_equal(reward, [r[1] for r in ref])
         np.testing.assert_array_equal(terminated, [r[2] for r in ref])
         np.testing.assert_array_equal(truncated, [r[3] for r in ref])
         np.testing.assert_array_equal(info["success"], [r[4]["success"] for r in ref])
-        np.testing.assert_allclose(batched.positions, [env.position for env in refs], atol=1e-12)
-        np.testing.assert_allclose(batched.headings, [env.heading for env in refs], atol=1e-12)
+        np.testing.assert_array_equal(batched.positions, [env.position for env in refs])
+        np.testing.assert_array_equal(batched.headings, [env.heading for env in refs])
         done = terminated | truncated
         n_ends, n_success = n_ends + done.sum(), n_success + info["success"].sum()
-        obs = batched.reset_done(done)
+        if done.any():
+            obs, _ = batched.reset(options={"reset_mask": done})
         for i in np.flatnonzero(done):
-            np.testing.assert_allclose(obs[i], refs[i].reset()[0], atol=1e-6)
+            np.testing.assert_array_equal(obs[i], refs[i].reset()[0])
         np.testing.assert_array_equal(batched.targets, [env.target for env in refs])
     assert n_ends > 100 and n_success > 10
     assert obs.dtype == np.float32 and reward.dtype == np.float64 and obs.shape == (n, 13)
 
 
 def test_batched_is_picklable_and_resumes_identically():
-    env = BatchedUAVSearch(3)
-    env.reset([1, 2, 3])
+    env = gym.make_vec("msr_tutorial/UAVSearch-v0", num_envs=3)
+    env.reset(seed=[1, 2, 3])
     clone = pickle.loads(pickle.dumps(env))
     actions = np.array([KEEP, CW, CCW])
     for _ in range(40):
@@ -100,7 +103,9 @@ def test_batched_is_picklable_and_resumes_identically():
         for x, y in zip(a[:4], b[:4]):
             np.testing.assert_array_equal(x, y)
         done = a[2] | a[3]
-        np.testing.assert_array_equal(env.reset_done(done), clone.reset_done(done))
+        if done.any():
+            np.testing.assert_array_equal(env.reset(options={"reset_mask": done})[0],
+                                          clone.reset(options={"reset_mask": done})[0])
 
 
 def test_radar_beam_reads_known_distances():
@@ -262,14 +267,14 @@ def test_bad_actions_and_options_raise():
         with pytest.raises(ValueError, match="options"):
             env.reset(options=options)
     batched = BatchedUAVSearch(2)
-    batched.reset([0, 1])
+    batched.reset(seed=[0, 1])
     for actions in ([0, 3], [0], [[0, 1]], [0.0, 1.0]):
         with pytest.raises(ValueError, match="actions"):
             batched.step(np.array(actions))
-    with pytest.raises(ValueError, match="n_envs"):
+    with pytest.raises(ValueError, match="num_envs"):
         BatchedUAVSearch(0)
-    with pytest.raises(ValueError, match="mask"):
-        batched.reset_done(np.array([1, 0]))
+    with pytest.raises(ValueError, match="reset_mask"):
+        batched.reset(options={"reset_mask": np.array([1, 0])})
 
 
 def test_render_rgb_array():
@@ -287,3 +292,32 @@ def test_render_rgb_array():
     assert r > 200 and g < 50
     assert (img == (40, 90, 220)).all(-1).sum() > 10  # the trail
     assert (img == (255, 170, 60)).all(-1).sum() > 100  # the radar beams
+
+
+def test_make_vec_gives_the_batched_vector_env():
+    env = gym.make_vec("msr_tutorial/UAVSearch-v0", num_envs=8, vectorization_mode="vector_entry_point",
+                       n_beams=5, max_steps=40)
+    assert type(env) is BatchedUAVSearch and env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
+    assert env.num_envs == 8 and env.uav.n_beams == 5 and env.uav.max_steps == 40
+    assert env.single_observation_space == UAVSpec(n_beams=5).observation_space()
+    assert env.single_action_space == gym.spaces.Discrete(3) and env.observation_space.shape == (8, 9)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == (8, 9)
+    _, reward, _, _, info = env.step(np.zeros(8, np.int64))
+    assert reward.dtype == np.float64 and info["success"].shape == (8,) and info["_success"].all()
+    assert type(make_env("uav", 2, {"speed": 0.5})) is BatchedUAVSearch
+
+
+def test_reset_mask_restarts_only_the_masked_envs():
+    env, refs = BatchedUAVSearch(3), [UAVSearch() for _ in range(3)]
+    env.reset(seed=5)  # env i gets seed 5 + i
+    for i, r in enumerate(refs):
+        r.reset(seed=5 + i)
+    before = env.step(np.array([KEEP, CW, CCW]))[0]
+    for r, a in zip(refs, (KEEP, CW, CCW)):
+        r.step(a)
+    mask = np.array([False, True, False])
+    obs, _ = env.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(obs[~mask], before[~mask])
+    np.testing.assert_array_equal(obs[1], refs[1].reset()[0])  # its generator continues
+    np.testing.assert_array_equal(env.targets[1], refs[1].target)

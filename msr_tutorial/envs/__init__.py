@@ -1,24 +1,31 @@
-"""Environments: the paper's maze (and UAV task) as Gymnasium envs plus batched numpy forms.
+"""Environments: the paper's maze and UAV task as Gymnasium envs, each with a batched numpy form.
 
-Registration happens here, once, on `import msr_tutorial`:
-`gymnasium.make("msr_tutorial/GridMaze-v0")`, `gymnasium.make("msr_tutorial/UAVSearch-v0")`.
+Registration happens here, once, on `import msr_tutorial`: `gymnasium.make("msr_tutorial/GridMaze-v0")`
+and `gymnasium.make("msr_tutorial/UAVSearch-v0")` give the single (reference) envs;
+`gymnasium.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)` gives
+their batched forms (`BatchedGridMaze`, `BatchedUAVSearch`: N envs in one numpy program).
 
-Training talks to a *batched env*: N independent envs behind one object with
-`reset(seeds) -> obs [n, obs_dim]`, `step(actions [n]) -> (obs, reward, terminated, truncated,
-info)` with `info["success"]` [n] bool and no autoreset, and `reset_done(mask) -> obs`.
-Our own envs have a vectorized numpy form; any other Gymnasium env (LunarLander) runs as a
-list of envs behind the same interface (`GymBatch`).
+Training, evaluation and rollouts talk to a `gymnasium.vector.VectorEnv` without autoreset, made by
+`make_env`: `reset(seed=...)` → (obs [n, obs_dim] float32, info), `step(actions [n])` → (obs, reward
+[n] float64, terminated [n], truncated [n], info), and `reset(options={"reset_mask": mask})` to
+restart the finished envs. Our envs come from their `vector_entry_point`; any other env (LunarLander)
+is a `SyncVectorEnv` of Gymnasium envs in `AutoresetMode.DISABLED`.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
 
-__all__ = ["ENV_IDS", "CHECKPOINTABLE_ENVS", "GymBatch", "make_batched"]
+from .. import checks
 
-gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze")
-gym.register(id="msr_tutorial/UAVSearch-v0", entry_point="msr_tutorial.envs.uav:UAVSearch")
+__all__ = ["ENV_IDS", "CHECKPOINTABLE_ENVS", "make_env", "success_of"]
+
+gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze",
+             vector_entry_point="msr_tutorial.envs.maze:BatchedGridMaze")
+gym.register(id="msr_tutorial/UAVSearch-v0", entry_point="msr_tutorial.envs.uav:UAVSearch",
+             vector_entry_point="msr_tutorial.envs.uav:BatchedUAVSearch")
 
 ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "uav": "msr_tutorial/UAVSearch-v0", "lunar": "LunarLander-v3"}
 """Short names the CLI accepts, and the Gymnasium ids they stand for."""
@@ -27,76 +34,49 @@ CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"], "uav", ENV_IDS["uav"]}
 """Envs whose batched form is plain numpy state, so a training checkpoint can hold it."""
 
 
-class GymBatch:
-    """N Gymnasium envs stepped in a Python loop, with the batched-env interface.
+def make_env(env: str, n_envs: int, env_kwargs: dict | None = None, **make_kwargs) -> VectorEnv:
+    """`n_envs` copies of `env` (a short name from `ENV_IDS` or any registered Gymnasium id) as one
+    `VectorEnv` without autoreset.
 
-    `info["success"]` is the env's own `info["success"]` where it reports one, else False.
-    With `stop_when_done`, an env that has ended is not stepped again until the next `reset`
-    (its slot then returns reward 0, not terminated): for evaluations and recordings that run
-    each env for exactly one episode. `done` [n] says which have ended. `kwargs` go to
-    `gym.make` (e.g. `render_mode`).
+    Envs with a `vector_entry_point` (ours) are made in that mode: `env_kwargs` go to the batched
+    class. Any other env becomes `gym.make_vec(..., vectorization_mode="sync")` with
+    `AutoresetMode.DISABLED`: `env_kwargs` and `make_kwargs` (e.g. `render_mode="rgb_array"`) go to
+    each `gym.make`; such a vector env refuses to step a finished sub-env until it is reset.
+    DQN needs a Discrete action space and a flat Box observation space. Every misfit (unknown env,
+    kwargs the env does not take, an env that cannot be made) raises a one-line `ValueError`.
     """
-
-    def __init__(self, env_id: str, n_envs: int, stop_when_done: bool = False, **kwargs):
-        self.envs = [gym.make(env_id, **kwargs) for _ in range(n_envs)]
-        self.n_envs, self.stop_when_done = n_envs, stop_when_done
-        self.single_observation_space = self.envs[0].observation_space
-        self.single_action_space = self.envs[0].action_space
-        if not isinstance(self.single_action_space, gym.spaces.Discrete):
-            raise ValueError(f"env {env_id!r} must have a Discrete action space for DQN, "
-                             f"it has {self.single_action_space}")
-        if not (isinstance(self.single_observation_space, gym.spaces.Box)
-                and len(self.single_observation_space.shape) == 1):
-            raise ValueError(f"env {env_id!r} must have a flat Box observation space, "
-                             f"it has {self.single_observation_space}")
-        self._obs = np.zeros((n_envs,) + self.single_observation_space.shape, np.float32)
-        self.done = np.zeros(n_envs, bool)
-
-    def reset(self, seeds=None) -> np.ndarray:
-        seeds = [None] * self.n_envs if seeds is None else list(seeds)
-        self._obs = np.stack([env.reset(seed=s)[0] for env, s in zip(self.envs, seeds)]).astype(np.float32)
-        self.done[:] = False
-        return self._obs.copy()
-
-    def step(self, actions):
-        n = self.n_envs
-        obs = self._obs.copy()
-        reward, terminated, truncated, success = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
-        stepped = np.flatnonzero(~self.done) if self.stop_when_done else range(n)
-        actions = np.asarray(actions).tolist()
-        for i in stepped:
-            obs[i], reward[i], terminated[i], truncated[i], info = self.envs[i].step(actions[i])
-            success[i] = info.get("success", False)
-        self.done |= terminated | truncated
-        self._obs = obs
-        return obs.copy(), reward, terminated, truncated, {"success": success}
-
-    def reset_done(self, mask) -> np.ndarray:
-        for i in np.flatnonzero(mask):
-            self._obs[i] = self.envs[i].reset()[0]
-        self.done[mask] = False
-        return self._obs.copy()
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
-
-
-def make_batched(env: str, n_envs: int, env_kwargs: dict | None = None):
-    """The batched form of `env` (a short name from `ENV_IDS` or any Gymnasium id) with N copies."""
     kwargs = dict(env_kwargs or {})
+    n_envs = checks.count(n_envs, "n_envs")
     env_id = ENV_IDS.get(env, env)
-    if env_id not in gym.registry:
+    if not isinstance(env_id, str) or env_id not in gym.registry:
         raise ValueError(f"env must be one of {sorted(ENV_IDS)} or a registered Gymnasium id, got {env!r}")
     try:
-        if env_id == ENV_IDS["maze"]:
-            from .maze import BatchedGridMaze
-            return BatchedGridMaze(n_envs, **kwargs)
-        if env_id == ENV_IDS["uav"]:
-            from .uav import BatchedUAVSearch
-            return BatchedUAVSearch(n_envs, **kwargs)
-        return GymBatch(env_id, n_envs, **kwargs)
+        if gym.spec(env_id).vector_entry_point is not None:
+            vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                               **kwargs, **make_kwargs)
+        else:
+            vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync",
+                               vector_kwargs={"autoreset_mode": AutoresetMode.DISABLED}, **kwargs, **make_kwargs)
     except TypeError as e:  # an unknown keyword argument
         raise ValueError(f"env_kwargs {kwargs} do not fit env {env!r}: {e}") from None
     except gym.error.Error as e:  # e.g. a missing optional dependency (box2d)
         raise ValueError(f"env {env!r} cannot be made: {e}") from None
+    act, obs = vec.single_action_space, vec.single_observation_space
+    problem = None
+    if not isinstance(act, gym.spaces.Discrete):
+        problem = f"env {env!r} must have a Discrete action space for DQN, it has {act}"
+    elif not (isinstance(obs, gym.spaces.Box) and len(obs.shape) == 1):
+        problem = f"env {env!r} must have a flat Box observation space, it has {obs}"
+    if problem:
+        vec.close()
+        raise ValueError(problem)
+    return vec
+
+
+def success_of(info: dict, n: int) -> np.ndarray:
+    """[n] bool: the env's `info["success"]` where it reports one (Gymnasium's `info["_success"]`
+    mask), False elsewhere and for envs that report none (LunarLander)."""
+    if "success" not in info:
+        return np.zeros(n, dtype=bool)
+    return np.asarray(info["success"], dtype=bool) & np.asarray(info.get("_success", True), dtype=bool)
+

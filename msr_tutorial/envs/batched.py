@@ -1,32 +1,40 @@
-"""What every batched numpy env shares: per-env generators seeded as Gymnasium seeds them, and
-the checks on seeds, masks and actions. The envs add their state, `_start(i, rng)` (draw env
-i's start) and `step`."""
+"""What every batched numpy env shares: a `gymnasium.vector.VectorEnv` of `num_envs` envs with one
+generator each, seeded as Gymnasium seeds them, and the checks on seeds, masks and actions. The envs
+add their state, `_start(i, rng)` (draw env i's start) and `step`."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from numbers import Integral
-
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .. import checks
 
 __all__ = ["BatchedEnv"]
 
 
-class BatchedEnv:
-    """Base of `BatchedGridMaze` and `BatchedUAVSearch`: `n_envs` envs, one generator each.
+class BatchedEnv(VectorEnv):
+    """Base of `BatchedGridMaze` and `BatchedUAVSearch`: `num_envs` envs, one generator each.
 
-    Env i's generator is what `Env.reset(seed=seeds[i])` would create
-    (`gymnasium.utils.seeding.np_random`), so a batched env agrees step for step with N
-    reference envs. No autoreset: the caller resets finished envs with `reset_done`.
+    Env i's generator is what `Env.reset(seed=s_i)` would create (`gymnasium.utils.seeding.np_random`),
+    so a batched env agrees step for step with N reference envs. No autoreset
+    (`metadata["autoreset_mode"]` is `AutoresetMode.DISABLED`): the caller restarts finished envs
+    with `reset(options={"reset_mask": mask})`. An env stepped after its episode ended does not
+    raise: it stays put with reward 0 (the absorbing state of `maze_step` / `uav_step`).
     """
 
-    def __init__(self, n_envs: int, n_actions: int):
-        if not isinstance(n_envs, Integral) or isinstance(n_envs, bool) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        self.n_envs, self._n_actions = int(n_envs), n_actions
-        self._rngs: list[np.random.Generator | None] = [None] * self.n_envs
-        self._elapsed = np.zeros(self.n_envs, dtype=np.int64)
+    metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
+
+    def __init__(self, num_envs: int, single_observation_space: spaces.Box, n_actions: int):
+        self.num_envs = checks.count(num_envs, "num_envs")
+        self.single_observation_space = single_observation_space
+        self.single_action_space = spaces.Discrete(n_actions)
+        self.observation_space = batch_space(single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
 
     def _start(self, i: int, rng: np.random.Generator) -> None:
         """Draw env i's start state from `rng` (the same draws as the env's own `reset`)."""
@@ -38,35 +46,53 @@ class BatchedEnv:
     def _obs(self) -> np.ndarray:
         raise NotImplementedError
 
-    def reset(self, seeds: Sequence[int | None] | None = None) -> np.ndarray:
-        """Reset every env; `seeds[i]` reseeds env i (None keeps its generator). Returns obs [n, obs_dim]."""
-        seeds = [None] * self.n_envs if seeds is None else list(seeds)
-        if len(seeds) != self.n_envs:
-            raise ValueError(f"seeds must have one entry per env ({self.n_envs}), got {len(seeds)}")
-        for i, seed in enumerate(seeds):
-            if seed is not None or self._rngs[i] is None:  # as gymnasium.Env.reset / np_random
-                self._rngs[i], _ = seeding.np_random(seed)
-        return self.reset_done(np.ones(self.n_envs, dtype=bool))
+    def _seeds(self, seed) -> list[int | None]:
+        """Gymnasium's vector seed semantics: None → [None] * n, an int s → [s, s + 1, ...], a list as is."""
+        if seed is None:
+            return [None] * self.num_envs
+        if checks.is_int(seed):
+            return [checks.seed(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed must be None, an integer or a list of one per env ({self.num_envs}), "
+                             f"got {len(seeds)} seeds")
+        return [None if s is None else checks.seed(s, "seed") for s in seeds]
 
-    def reset_done(self, mask: np.ndarray) -> np.ndarray:
-        """Start a new episode in the envs where `mask` [n] bool is True, continuing their
-        generators (like `Env.reset(seed=None)`). Returns obs [n, obs_dim] float32 for all envs."""
-        mask = np.asarray(mask)
-        if mask.shape != (self.n_envs,) or mask.dtype != bool:
-            raise ValueError(f"mask must be a bool array of shape ({self.n_envs},), got {mask.dtype} {mask.shape}")
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Start a new episode in every env, or with `options={"reset_mask": mask}` (numpy bool [n],
+        at least one True) only in the masked ones.
+
+        `seed`: None keeps each env's generator (an env never seeded gets a random one), an int s
+        seeds env i with s + i, a list gives one seed (or None) per env; with a mask only the
+        masked envs' seeds are used. Returns obs [n, obs_dim] float32 for all envs and info {}.
+        """
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"options may hold only 'reset_mask', got {sorted(options)}")
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (self.num_envs,)
+                  and mask.any()):
+            raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},) "
+                             f"with at least one True, got {mask!r}")
+        for i, s in enumerate(self._seeds(seed)):
+            if mask[i] and (s is not None or self._rngs[i] is None):  # as gymnasium.Env.reset / np_random
+                self._rngs[i], _ = seeding.np_random(s)
         for i in np.flatnonzero(mask):
-            if self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(None)
             self._start(i, self._rngs[i])
-        if mask.any():
-            self._after_reset(mask)
+        self._after_reset(mask)
         self._elapsed[mask] = 0
-        return self._obs()
+        return self._obs(), {}
 
     def _check_actions(self, actions) -> np.ndarray:
         actions = np.asarray(actions)
-        if actions.shape != (self.n_envs,) or not np.issubdtype(actions.dtype, np.integer) \
-                or ((actions < 0) | (actions >= self._n_actions)).any():
-            raise ValueError(f"actions must be an integer array of shape ({self.n_envs},) with "
-                             f"values in 0..{self._n_actions - 1}, got {actions!r}")
+        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer) \
+                or ((actions < 0) | (actions >= self.single_action_space.n)).any():
+            raise ValueError(f"actions must be an integer array of shape ({self.num_envs},) with "
+                             f"values in 0..{self.single_action_space.n - 1}, got {actions!r}")
         return actions
+
+    def _info(self, success: np.ndarray) -> dict:
+        """Step info in Gymnasium's vector form: `success` [n] bool and its mask `_success` (all True)."""
+        return {"success": success, "_success": np.ones(self.num_envs, dtype=bool)}

@@ -7,16 +7,15 @@ The transition rule lives in `maze_step`, a pure function over arrays of positio
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from numbers import Integral, Real
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .. import checks
 from .batched import BatchedEnv
 
 __all__ = ["DEFAULT_LAYOUT", "MOVES", "MazeSpec", "make_maze", "maze_step", "observe", "GridMaze",
@@ -59,14 +58,6 @@ class MazeSpec:
         return self.obstacle.shape
 
 
-def _finite(value, name: str, positive: bool = False) -> float:
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or (positive and value <= 0):
-        bound = "0 < {0} < inf" if positive else "-inf < {0} < inf"
-        raise ValueError(f"{name} must be a finite number ({bound.format(name)}), got {value!r}")
-    return float(value)
-
-
 def _parse_layout(layout: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Layout strings → (obstacle [H, W] bool, start [2], goal [2]); checks every free cell reaches G."""
     if isinstance(layout, str) or not all(isinstance(row, str) for row in layout):
@@ -98,16 +89,12 @@ def make_maze(layout: Sequence[str] = DEFAULT_LAYOUT, goal_reward: float = 1.0,
               random_start: bool = False) -> MazeSpec:
     """Validate the maze kwargs (see `GridMaze`'s Arguments); a bad value raises `ValueError`."""
     obstacle, start, goal = _parse_layout(layout)
-    if not isinstance(max_steps, Integral) or isinstance(max_steps, bool) or max_steps < 1:
-        raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-    if not isinstance(random_start, (bool, np.bool_)):
-        raise ValueError(f"random_start must be a bool, got {random_start!r}")
     free = ~obstacle
     free[tuple(goal)] = False
-    return MazeSpec(obstacle, start, goal, np.argwhere(free), _finite(goal_reward, "goal_reward"),
-                    _finite(obstacle_reward, "obstacle_reward"),
-                    _finite(distance_scale, "distance_scale", positive=True), int(max_steps),
-                    bool(random_start))
+    return MazeSpec(obstacle, start, goal, np.argwhere(free), checks.real(goal_reward, "goal_reward"),
+                    checks.real(obstacle_reward, "obstacle_reward"),
+                    checks.real(distance_scale, "distance_scale", 0, low_open=True),
+                    checks.count(max_steps, "max_steps"), checks.flag(random_start, "random_start"))
 
 
 def maze_step(maze: MazeSpec, pos: np.ndarray,
@@ -259,18 +246,18 @@ class GridMaze(gym.Env):
 
 
 class BatchedGridMaze(BatchedEnv):
-    """`n_envs` independent `GridMaze`s as one numpy program (for training, design §3).
+    """`num_envs` independent `GridMaze`s as one numpy program: a `gymnasium.vector.VectorEnv`
+    (for training), made by `gym.make_vec("msr_tutorial/GridMaze-v0", num_envs=n)` with the
+    maze kwargs of `GridMaze` (its Arguments, `render_mode` aside).
 
-    Env i agrees step for step with a `GridMaze` reset with `seeds[i]` (see `BatchedEnv`); no
+    Env i agrees step for step with a `GridMaze` reset with seed s_i (see `BatchedEnv`); no
     autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
     """
 
-    def __init__(self, n_envs: int, **maze_kwargs):
-        super().__init__(n_envs, n_actions=4)
+    def __init__(self, num_envs: int, **maze_kwargs):
+        super().__init__(num_envs, spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32), n_actions=4)
         self.maze = make_maze(**maze_kwargs)
-        self.single_observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
-        self.single_action_space = spaces.Discrete(4)
-        self._pos = np.tile(self.maze.start, (self.n_envs, 1))  # [n, 2] int64
+        self._pos = np.tile(self.maze.start, (self.num_envs, 1))  # [n, 2] int64
 
     @property
     def positions(self) -> np.ndarray:
@@ -287,10 +274,10 @@ class BatchedGridMaze(BatchedEnv):
         """Advance all envs by `actions` [n] int in 0..3.
 
         Returns obs [n, 2] float32, reward [n] float64, terminated [n] bool, truncated [n] bool,
-        info {"success": [n] bool}.
+        info {"success": [n] bool, "_success": [n] bool (all True)}.
         """
         actions = self._check_actions(actions)
         self._pos, reward, terminated, success = maze_step(self.maze, self._pos, actions)
         self._elapsed += 1
         truncated = (self._elapsed >= self.maze.max_steps) & ~terminated
-        return observe(self.maze, self._pos), reward, terminated, truncated, {"success": success}
+        return observe(self.maze, self._pos), reward, terminated, truncated, self._info(success)

@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from numbers import Integral, Real
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .. import checks
 from .batched import BatchedEnv
 
 __all__ = ["DEFAULT_OBSTACLES", "UAVSpec", "radar", "uav_step", "observe", "draw_episode", "UAVSearch",
@@ -34,22 +34,6 @@ TURN_SIGN = np.array([0.0, -1.0, 1.0])
 
 RENDER_PX = 400
 _DRAW_CHUNK, _MAX_DRAWS = 64, 10_240
-
-
-def _real(value, name: str, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False,
-          hi_open: bool = False) -> float:
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > lo if lo_open else value >= lo) and (value < hi if hi_open else value <= hi)
-    if not ok:
-        interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
-    return float(value)
-
-
-def _count(value, name: str) -> int:
-    if not isinstance(value, Integral) or isinstance(value, bool) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -86,7 +70,7 @@ class UAVSpec:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        put("size", _real(self.size, "size", 0, lo_open=True))
+        put("size", checks.real(self.size, "size", 0, low_open=True))
         try:
             obstacles = np.array(self.obstacles, dtype=np.float64)
             obstacles = np.zeros((0, 3)) if obstacles.size == 0 else obstacles
@@ -98,17 +82,17 @@ class UAVSpec:
             raise ValueError(f"obstacles must be a [k, 3] array of finite (x, y, r) with r > 0, "
                              f"got {self.obstacles!r}")
         put("obstacles", obstacles)
-        put("clearance", _real(self.clearance, "clearance", 0, self.size / 2, hi_open=True))
-        put("min_distance", _real(self.min_distance, "min_distance", 0))
-        put("speed", _real(self.speed, "speed", 0, lo_open=True))
-        put("turn", _real(self.turn, "turn", 0, 180, lo_open=True))
-        put("n_beams", _count(self.n_beams, "n_beams"))
-        put("radar_arc", _real(self.radar_arc, "radar_arc", 0, 360))
-        put("radar_range", _real(self.radar_range, "radar_range", 0, lo_open=True))
-        put("capture_radius", _real(self.capture_radius, "capture_radius", 0, lo_open=True))
+        put("clearance", checks.real(self.clearance, "clearance", 0, self.size / 2, high_open=True))
+        put("min_distance", checks.real(self.min_distance, "min_distance", 0))
+        put("speed", checks.real(self.speed, "speed", 0, low_open=True))
+        put("turn", checks.real(self.turn, "turn", 0, 180, low_open=True))
+        put("n_beams", checks.count(self.n_beams, "n_beams"))
+        put("radar_arc", checks.real(self.radar_arc, "radar_arc", 0, 360))
+        put("radar_range", checks.real(self.radar_range, "radar_range", 0, low_open=True))
+        put("capture_radius", checks.real(self.capture_radius, "capture_radius", 0, low_open=True))
         for name in ("reward_target", "reward_collision", "mu1", "mu2", "mu3"):
-            put(name, _real(getattr(self, name), name))
-        put("max_steps", _count(self.max_steps, "max_steps"))
+            put(name, checks.real(getattr(self, name), name))
+        put("max_steps", checks.count(self.max_steps, "max_steps"))
         arc = math.radians(self.radar_arc)
         put("turn_rad", math.radians(self.turn))
         put("beam_offsets", np.linspace(-arc / 2, arc / 2, self.n_beams) if self.n_beams > 1 else np.zeros(1))
@@ -322,7 +306,7 @@ class UAVSearch(gym.Env):
                     raise ValueError(f"options[{key!r}] must be a finite (x, y), got {options[key]!r}")
                 setattr(self, "_pos" if key == "position" else "_target", value.copy())
         if "heading" in options:
-            self._heading = float(_wrap(np.float64(_real(options["heading"], "options['heading']"))))
+            self._heading = float(_wrap(np.float64(checks.real(options["heading"], "options['heading']"))))
         self._beams = radar(self.uav, self._pos[None], np.array([self._heading]))[0]
         self._trail, self._elapsed = [self._pos.copy()], 0
         return self._obs(), self._info(False)
@@ -377,21 +361,22 @@ class UAVSearch(gym.Env):
 
 
 class BatchedUAVSearch(BatchedEnv):
-    """`n_envs` independent `UAVSearch`s as one numpy program (for training, design §3).
+    """`num_envs` independent `UAVSearch`s as one numpy program: a `gymnasium.vector.VectorEnv`
+    (for training), made by `gym.make_vec("msr_tutorial/UAVSearch-v0", num_envs=n)` with the
+    `UAVSpec` kwargs of `UAVSearch` (its Arguments, `render_mode` aside).
 
-    Env i agrees step for step with a `UAVSearch` reset with `seeds[i]` (see `BatchedEnv`); no
+    Env i agrees step for step with a `UAVSearch` reset with seed s_i (see `BatchedEnv`); no
     autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
     """
 
-    def __init__(self, n_envs: int, **uav_kwargs):
-        super().__init__(n_envs, n_actions=3)
-        self.uav = UAVSpec(**uav_kwargs)
-        self.single_observation_space = self.uav.observation_space()
-        self.single_action_space = spaces.Discrete(3)
-        self._pos = np.full((self.n_envs, 2), self.uav.size / 2)  # [n, 2]
-        self._heading = np.zeros(self.n_envs)  # [n] radians
+    def __init__(self, num_envs: int, **uav_kwargs):
+        uav = UAVSpec(**uav_kwargs)
+        super().__init__(num_envs, uav.observation_space(), n_actions=3)
+        self.uav = uav
+        self._pos = np.full((self.num_envs, 2), self.uav.size / 2)  # [n, 2]
+        self._heading = np.zeros(self.num_envs)  # [n] radians
         self._target = self._pos.copy()  # [n, 2]
-        self._beams = np.ones((self.n_envs, self.uav.n_beams))  # [n, n_beams]
+        self._beams = np.ones((self.num_envs, self.uav.n_beams))  # [n, n_beams]
 
     positions = property(lambda self: self._pos.copy(), doc="UAV positions [n, 2] (a copy).")
     headings = property(lambda self: self._heading.copy(), doc="UAV headings [n], radians from +x.")
@@ -410,11 +395,11 @@ class BatchedUAVSearch(BatchedEnv):
         """Advance all envs by `actions` [n] int in 0..2.
 
         Returns obs [n, obs_dim] float32, reward [n] float64, terminated [n] bool, truncated [n] bool,
-        info {"success": [n] bool}.
+        info {"success": [n] bool, "_success": [n] bool (all True)}.
         """
         actions = self._check_actions(actions)
         self._pos, self._heading, self._beams, reward, terminated, success = uav_step(
             self.uav, self._pos, self._heading, self._target, actions)
         self._elapsed += 1
         truncated = (self._elapsed >= self.uav.max_steps) & ~terminated
-        return self._obs(), reward, terminated, truncated, {"success": success}
+        return self._obs(), reward, terminated, truncated, self._info(success)
