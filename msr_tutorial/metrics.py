@@ -5,18 +5,32 @@
 - E_c: the first episode whose hit rate reaches 80 % (None when it never does: censored);
 - R_a: the mean episode-average raw reward (return / steps) over episodes (start, end]
   (paper: 4000–5000, i.e. the last 1000 of 5000).
+
+`hit_rate`, `convergence_episode` and `average_reward` work on one agent's arrays. The
+`*_by_group` functions apply them to every agent of a record table (`groupby("agent")`) and
+return one value per seed: a Series indexed by (setting, seed), so `ec["DQN"]` is a Series
+indexed by seed and two settings pair up by seed on their own. CIs are percentile bootstraps
+from `scipy.stats.bootstrap`.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import warnings
 
-__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci",
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from . import checks
+from .records import group_label
+
+__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
            "convergence_by_group", "prob_improves", "average_reward_by_group"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
     """Trailing success share: successes in the last `window` episodes / `window`. [E] → [E]."""
+    window = checks.count(window, "window")
     s = np.asarray(success, dtype=np.float64)
     c = np.concatenate([[0.0], np.cumsum(s)])
     k = np.arange(1, s.size + 1)
@@ -32,78 +46,135 @@ def convergence_episode(hit_rates, threshold: float = 0.8):
 def average_reward(avg_rewards, start: int = 4000, end: int = 5000) -> float:
     """R_a: mean of the per-episode average raw reward over 1-based episodes (start, end]."""
     a = np.asarray(avg_rewards, dtype=np.float64)
-    if not 0 <= start < end <= a.size:
+    if not (checks.is_int(start) and checks.is_int(end) and 0 <= start < end <= a.size):
         raise ValueError(f"window (start, end] = ({start}, {end}] must lie within the {a.size} episodes recorded")
     return float(a[start:end].mean())
 
 
 def iqm(values) -> float:
-    """Interquartile mean: the mean of the middle 50 % (Agarwal et al. 2021)."""
-    v = np.sort(np.asarray(values, dtype=np.float64))
-    lo, hi = int(np.floor(0.25 * v.size)), int(np.ceil(0.75 * v.size))
-    return float(v[lo:hi].mean()) if v.size else float("nan")
+    """Interquartile mean: the mean of the middle 50 % (Agarwal et al. 2021), cutting
+    ⌊n/4⌋ values at each end (`scipy.stats.trim_mean(v, 0.25)`); NaN when empty."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(stats.trim_mean(v, 0.25)) if v.size else float("nan")
+
+
+def _floats(values) -> np.ndarray:
+    """`values` (list, dict values, array or Series) as floats [n], None → NaN."""
+    v = values if isinstance(values, pd.Series) else pd.Series(list(values), dtype=object)
+    return pd.to_numeric(v.astype(object)).to_numpy(np.float64, na_value=np.nan)
+
+
+def _percentile_ci(data: tuple, statistic, n_boot: int, level: float, seed: int, paired: bool = False):
+    """(low, high) of a percentile bootstrap of `statistic` over the last axis of `data`'s arrays."""
+    n_boot = checks.count(n_boot, "n_boot")
+    level = checks.real(level, "level", 0.0, 1.0, low_open=True, high_open=True)
+    rng = np.random.default_rng(checks.seed(seed))
+    n = data[0].shape[-1]
+    if n == 0:
+        nan = np.full(data[0].shape[:-1], np.nan)
+        return (float("nan"),) * 2 if nan.ndim == 0 else (nan, nan)
+    if n == 1:  # every resample is the sample itself
+        value = statistic(*data, axis=-1)
+        return (float(value),) * 2 if np.ndim(value) == 0 else (value, value)
+    batch = max(1, int(4e6 // max(1, data[0].size)))  # bounds memory: batch × data size values at a time
+    with warnings.catch_warnings():  # NaN data gives a NaN CI; scipy warns of that as "degenerate"
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        res = stats.bootstrap(data, statistic, n_resamples=n_boot, batch=batch, vectorized=True, paired=paired,
+                              axis=-1, confidence_level=level, method="percentile", rng=rng)
+    low, high = res.confidence_interval
+    return (float(low), float(high)) if np.ndim(low) == 0 else (np.asarray(low), np.asarray(high))
 
 
 def bootstrap_ci(values, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):
-    """Percentile bootstrap CI of the mean over seeds: returns (low, high); NaNs when empty."""
-    v = np.asarray(values, dtype=np.float64)
-    if v.size == 0:
-        return float("nan"), float("nan")
-    means = v[np.random.default_rng(seed).integers(0, v.size, (n_boot, v.size))].mean(axis=1)
-    alpha = (1 - level) / 2
-    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
+    """Percentile bootstrap CI of the mean over seeds (`scipy.stats.bootstrap`): (low, high).
 
-
-def summarize(values) -> dict:
-    """Across-seed summary of a metric; None entries (censored E_c) are counted, not averaged.
-
-    Returns {n, n_censored, mean, iqm, ci_low, ci_high} over the uncensored values, the CI
-    a 95 % percentile bootstrap of the mean.
+    `values` [n_seeds] gives floats; [n_seeds, n_episodes] (one row per seed) gives the CI of each
+    column, arrays [n_episodes]. NaNs when there is no value (or a NaN among them); one value
+    gives (value, value).
     """
-    vals = [v for v in values if v is not None and np.isfinite(v)]
+    v = np.asarray(values, dtype=np.float64)
+    return _percentile_ci((np.moveaxis(v, 0, -1),), np.mean, n_boot, level, seed)
+
+
+def paired_ci(base, treated, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):
+    """Paired percentile bootstrap CI of mean(treated − base) over the seeds both have a finite value for.
+
+    `base`, `treated`: per-seed values (Series indexed by seed, as the `*_by_group` functions give
+    for one setting, or {seed: value}); seeds are resampled in pairs (`bootstrap(paired=True)`).
+    """
+    a, b = _paired(base, treated)
+    ok = np.isfinite(a) & np.isfinite(b)
+    return _percentile_ci((b[ok], a[ok]), lambda t, s, axis: np.mean(t - s, axis=axis), n_boot, level, seed,
+                          paired=True)
+
+
+def summarize(values):
+    """Across-seed summary of a metric; censored values (None, NaN) are counted, not averaged.
+
+    For values of one setting (a list, array or Series): {n, n_censored, mean, iqm, ci_low, ci_high}
+    over the finite values, the CI a 95 % percentile bootstrap of the mean. For a Series indexed
+    by (setting, seed), as the `*_by_group` functions give: a DataFrame, one such row per setting.
+    """
+    if isinstance(values, pd.Series) and values.index.nlevels > 1:
+        rows = {label: _summary(_floats(v)) for label, v in values.groupby(level=0, sort=False)}
+        return pd.DataFrame.from_dict(rows, orient="index").rename_axis(values.index.names[0])
+    return _summary(_floats(values))
+
+
+def _summary(v: np.ndarray) -> dict:
+    """`summarize` of one setting's values [n] (NaN: censored)."""
+    vals = v[np.isfinite(v)]
     low, high = bootstrap_ci(vals)
-    return {"n": len(vals), "n_censored": len(values) - len(vals),
-            "mean": float(np.mean(vals)) if vals else float("nan"), "iqm": iqm(vals),
+    return {"n": int(vals.size), "n_censored": int(v.size - vals.size),
+            "mean": float(vals.mean()) if vals.size else float("nan"), "iqm": iqm(vals),
             "ci_low": low, "ci_high": high}
 
 
-def convergence_by_group(table: dict, threshold: float = 0.8) -> dict[str, dict[int, int | None]]:
-    """{setting label: {seed: E_c or None}} from a record table's recorded hit rates."""
-    from .records import groups, select
+def _per_agent(table: pd.DataFrame, column: str, metric, name: str) -> pd.Series:
+    """`metric(values of column)` for every agent: a Series indexed by (setting, seed), table order."""
+    if column not in table:
+        raise ValueError(f"the table has no column {column!r}")
+    agents = table.groupby("agent", sort=False)
+    first = agents[["algo", "msr", "eta", "seed"]].head(1)
+    index = pd.MultiIndex.from_arrays(
+        [[group_label(a, m, e) for a, m, e in zip(first["algo"], first["msr"], first["eta"])],
+         first["seed"].to_numpy()], names=["setting", "seed"])
+    if index.has_duplicates:
+        raise ValueError(f"two agents share a setting and seed: {index[index.duplicated()][0]}")
+    values = agents[column].agg(lambda v: metric(v.to_numpy()))
+    return pd.Series(_floats(values), index=index, name=name)
 
-    out = {}
-    for label, agents in groups(table).items():
-        out[label] = {}
-        for agent in agents:
-            rows = select(table, agent=agent)
-            out[label][int(rows["seed"][0])] = convergence_episode(rows["hit_rate"], threshold)
-    return out
+
+def convergence_by_group(table: pd.DataFrame, threshold: float = 0.8) -> pd.Series:
+    """E_c of every agent from its recorded hit rates: a Series indexed by (setting, seed), NaN
+    where the agent never converged (censored)."""
+    threshold = checks.real(threshold, "threshold", 0.0, 1.0)
+    return _per_agent(table, "hit_rate", lambda h: convergence_episode(h, threshold), "E_c")
 
 
-def prob_improves(base: dict, treated: dict) -> tuple[float, int]:
+def average_reward_by_group(table: pd.DataFrame, start: int = 4000, end: int = 5000) -> pd.Series:
+    """R_a of every agent over episodes (start, end]: a Series indexed by (setting, seed)."""
+    return _per_agent(table, "avg_raw_reward", lambda a: average_reward(a, start, end), "R_a")
+
+
+def _paired(base, treated) -> tuple[np.ndarray, np.ndarray]:
+    """The values [n] of the seeds both have, aligned by seed (None → NaN)."""
+    def series(v):
+        v = v if isinstance(v, pd.Series) else pd.Series(dict(v), dtype=object)
+        return pd.Series(_floats(v), index=v.index)
+
+    a, b = series(base).align(series(treated), join="inner")
+    return a.to_numpy(), b.to_numpy()
+
+
+def prob_improves(base, treated) -> tuple[float, int]:
     """P(treated converges earlier than base) over the seeds both were run on, paired by seed.
 
-    `base`, `treated`: {seed: E_c or None}, as `convergence_by_group` gives. A censored E_c
-    (None) counts as later than any finite one; a tie (both equal, or both censored) counts
-    one half. Returns (probability, number of paired seeds); NaN when no seed is shared.
+    `base`, `treated`: E_c per seed (a Series indexed by seed, e.g. `ec["DQN"]` of
+    `convergence_by_group`, or {seed: E_c or None}). A censored E_c (NaN, None) counts as later
+    than any finite one; a tie (both equal, or both censored) counts one half. Returns
+    (probability, number of paired seeds); NaN when no seed is shared.
     """
-    def rank(e):
-        return float("inf") if e is None else e
-
-    seeds = sorted(set(base) & set(treated))
-    pairs = [(rank(base[s]), rank(treated[s])) for s in seeds]
-    wins = [0.5 if a == b else float(b < a) for a, b in pairs]
-    return (float(np.mean(wins)) if wins else float("nan")), len(seeds)
-
-
-def average_reward_by_group(table: dict, start: int = 4000, end: int = 5000) -> dict[str, dict[int, float]]:
-    """{setting label: {seed: R_a}} from a record table's per-episode average raw reward."""
-    from .records import groups, select
-
-    out = {}
-    for label, agents in groups(table).items():
-        out[label] = {}
-        for agent in agents:
-            rows = select(table, agent=agent)
-            out[label][int(rows["seed"][0])] = average_reward(rows["avg_raw_reward"], start, end)
-    return out
+    a, b = (np.where(np.isnan(x), np.inf, x) for x in _paired(base, treated))
+    wins = np.where(a == b, 0.5, (b < a).astype(float))
+    return (float(wins.mean()) if wins.size else float("nan")), int(wins.size)

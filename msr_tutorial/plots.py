@@ -3,41 +3,45 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
-from .records import group_label, groups
+from . import checks
+from .metrics import bootstrap_ci
+from .records import group_label, labels
 
 __all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout", "plot_reward_series", "plot_uav_rollout",
            "plot_lunar_rollout"]
 
 
-def seed_matrix(table: dict, column: str) -> dict[str, np.ndarray]:
-    """{setting label: values [n_seeds, n_episodes]} for one column of the table (groups in table order)."""
+def seed_matrix(table: pd.DataFrame, column: str) -> dict[str, np.ndarray]:
+    """{setting label: values [n_seeds, n_episodes]} for one column of a record table: one row per
+    agent (table order), one column per episode, cut to the shortest agent's run; settings in table order."""
+    if column not in table:
+        raise ValueError(f"the table has no column {column!r}; it has {list(table.columns)}")
     out = {}
-    for label, agents in groups(table).items():
-        vals = [table[column][table["agent"] == a] for a in agents]
-        n = min(len(v) for v in vals)
-        out[label] = np.stack([v[:n] for v in vals]).astype(float)
+    for label, rows in table.groupby(labels(table), sort=False):
+        k = rows.groupby("agent", sort=False).cumcount()  # 0-based position in the agent's run
+        wide = rows.assign(k=k).pivot(index="agent", columns="k", values=column).reindex(rows["agent"].unique())
+        n = int(rows.groupby("agent", sort=False).size().min())
+        out[label] = wide.iloc[:, :n].to_numpy(dtype=float)
     return out
 
 
-def plot_curves(table: dict, column: str = "hit_rate", ax=None, smooth: int = 1, n_boot: int = 2000,
+def plot_curves(table: pd.DataFrame, column: str = "hit_rate", ax=None, smooth: int = 1, n_boot: int = 2000,
                 seed: int = 0, ylabel: str | None = None):
-    """Mean over seeds (line) and a 95 % percentile-bootstrap CI of the mean (band), per group.
+    """Mean over seeds (line) and a 95 % percentile-bootstrap CI of the mean (band), per setting.
 
-    `smooth` > 1 first takes each seed's trailing mean over that many episodes.
+    `smooth` > 1 first takes each seed's trailing mean over that many episodes (fewer at the start).
     """
     import matplotlib.pyplot as plt
 
+    smooth = checks.count(smooth, "smooth")
     ax = ax or plt.subplots(figsize=(7, 4))[1]
-    rng = np.random.default_rng(seed)
     for label, vals in seed_matrix(table, column).items():
         if smooth > 1:
-            c = np.cumsum(np.pad(vals, ((0, 0), (1, 0))), axis=1)
-            k = np.arange(1, vals.shape[1] + 1)
-            vals = (c[:, k] - c[:, np.maximum(k - smooth, 0)]) / np.minimum(k, smooth)
+            vals = pd.DataFrame(vals.T).rolling(smooth, min_periods=1).mean().to_numpy().T
         episodes = np.arange(1, vals.shape[1] + 1)
-        boots = vals[rng.integers(0, len(vals), (n_boot, len(vals)))].mean(axis=1)
-        low, high = np.quantile(boots, [0.025, 0.975], axis=0)
+        low, high = bootstrap_ci(vals, n_boot=n_boot, seed=seed)
         line, = ax.plot(episodes, vals.mean(axis=0), label=f"{label} ({len(vals)} seeds)")
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("episode")
@@ -127,8 +131,7 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
 
     if "frames" not in rollout:
         raise ValueError("rollout has no frames: read it with rollouts_from_recording(..., frames=True)")
-    if not (isinstance(n_frames, int) and n_frames >= 1):
-        raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
+    n_frames = checks.count(n_frames, "n_frames")
     if axes is None:
         fig = plt.figure(figsize=(13, 5.5))
         grid = fig.add_gridspec(2, n_frames, height_ratios=[1, 1.3])

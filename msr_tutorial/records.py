@@ -1,23 +1,33 @@
 """The record table: one row per agent per episode, the one output every run yields.
 
 Plots, tables, rerun recordings and notebooks all read this table; nothing downstream
-recomputes what the run recorded. In memory it is a dict of equal-length numpy columns;
-on disk a CSV (gzip-compressed when the name ends in `.gz`), written atomically.
+recomputes what the run recorded. In memory it is a `pandas.DataFrame` with the columns and
+types of `COLUMNS`; on disk a CSV (gzip-compressed when the name ends in `.gz`), written
+atomically: floats as `repr(float)` (so they read back exactly), bools as 0/1, `\\n` line
+ends, gzip with mtime 0 (the same table always gives the same bytes).
+
+    table = read_records(data_path("maze_eta_sweep", "records.csv"))
+    for label, rows in table.groupby(labels(table), sort=False):   # one group per setting
+        ...
 """
 
 from __future__ import annotations
 
-import csv
 import gzip
 import io
+import json
 import os
 import tempfile
+import warnings
+import zlib
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-__all__ = ["COLUMNS", "atomic_write_bytes", "read_table", "write_table", "read_records", "write_records", "select",
-           "group_label", "groups"]
+__all__ = ["COLUMNS", "atomic_write_bytes", "frame", "read_table", "write_table", "read_records", "write_records",
+           "provenance", "select", "group_label", "labels", "groups"]
 
 COLUMNS = {
     "agent": str,            # e.g. "dqn_msr2_s3": algo, MSR setting, seed
@@ -38,6 +48,12 @@ COLUMNS = {
 }
 """Column names and types of the record table, in file order."""
 
+DTYPES = {str: "str", int: "int64", float: "float64", bool: "bool"}
+"""The pandas dtype of each column type."""
+
+BOOL_TEXT = {"0": False, "1": True, "False": False, "True": True}
+"""How a bool is spelled in a file: written as 0/1; True/False are read too."""
+
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write `data` to `path` via a temporary file and `os.replace`: never a half-written file."""
@@ -53,62 +69,165 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-def write_table(path: str | os.PathLike, table: dict, columns) -> None:
-    """Write a table (dict of columns) with `columns` (names, in order) as CSV, atomically; gzip
-    if `path` ends in .gz."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(columns)
-    cols = [np.asarray(table[c]) for c in columns]
-    for row in zip(*cols):
-        w.writerow([repr(float(v)) if isinstance(v, np.floating) else
-                    int(v) if isinstance(v, (np.bool_, np.integer)) else v for v in row])
-    data = buf.getvalue().encode()
+def _column(values, typ, name: str) -> pd.Series:
+    """`values` as a Series of `typ`'s dtype; a ValueError when that would change a value."""
+    a = np.asarray(values)
+    if a.size == 0:
+        return pd.Series(np.array([], dtype=object if typ is str else DTYPES[typ]), dtype=DTYPES[typ])
+    kind = a.dtype.kind
+    if typ is str and kind in "USO":
+        return pd.Series(a, dtype="str")
+    if typ is float and kind in "iuf":
+        return pd.Series(a, dtype="float64")
+    if typ is int and (kind in "iu" or kind == "f" and np.all(np.isfinite(a) & (a == np.round(a)))):
+        return pd.Series(a, dtype="int64")
+    if typ is bool and (kind == "b" or kind in "iu" and np.isin(a, (0, 1)).all()):
+        return pd.Series(a, dtype="bool")
+    raise ValueError(f"column {name!r} must hold {typ.__name__} values, got {a.dtype} (e.g. {a.flat[0]!r})")
+
+
+def _typed(table, columns: Mapping) -> pd.DataFrame:
+    """A DataFrame with exactly `columns` ({name: type}), in order, in their dtypes."""
+    missing = [c for c in columns if c not in table]
+    if missing:
+        raise ValueError(f"the table lacks the columns {missing}")
+    return pd.DataFrame({c: _column(table[c], typ, c) for c, typ in columns.items()})
+
+
+def frame(rows, columns: Mapping = COLUMNS) -> pd.DataFrame:
+    """A typed table from a list of rows, each a dict keyed by column name: `frame([])` is an empty
+    table with the right dtypes. `columns`: {name: type}, the record table's by default."""
+    keys = set(columns)
+    for k, row in enumerate(rows):
+        if row.keys() != keys:
+            raise ValueError(f"row {k} lacks the keys {[c for c in columns if c not in row]} and has the unknown "
+                             f"keys {[c for c in row if c not in keys]}")
+    return pd.DataFrame({c: _column([row[c] for row in rows], typ, c) for c, typ in columns.items()})
+
+
+def write_table(path: str | os.PathLike, table, columns) -> None:
+    """Write `table` (a DataFrame or a dict of columns) as CSV, atomically; gzip if `path` ends in .gz.
+
+    `columns`: the names to write, in order; a dict {name: type} also converts each column to its
+    type first (a ValueError if a value would change).
+    """
+    if isinstance(columns, Mapping):
+        df = _typed(table, columns)
+    else:
+        df = pd.DataFrame({c: table[c] for c in columns})
+    out = {}
+    for c in df.columns:
+        col = df[c]
+        if col.dtype.kind == "b":
+            out[c] = col.astype("int64")
+        elif col.dtype.kind == "f":
+            out[c] = pd.Series([repr(v) for v in col.tolist()], index=col.index, dtype=object)
+        else:
+            out[c] = col
+    text = pd.DataFrame(out, columns=list(df.columns)).to_csv(index=False, lineterminator="\n")
+    data = text.encode()
     atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
 
 
-def read_table(path: str | os.PathLike, columns: dict, what: str = "record table") -> dict:
-    """Read a table written by `write_table` with `columns` ({name: type}) into typed numpy
-    columns; `what` names the kind of table in the errors."""
+def _parse(col: pd.Series, typ, name: str, path: Path) -> pd.Series:
+    """One column of file text as `typ`; a ValueError naming the file, row and column on bad text."""
+    def bad(ok: np.ndarray, expected: str):
+        k = int(np.argmin(ok))  # the first row that is not ok
+        return ValueError(f"{path}: data row {k + 1}, column {name!r}: {col.iloc[k]!r} is not {expected}")
+
+    if typ is str:
+        return col.astype("str")
+    if typ is bool:
+        parsed = col.map(BOOL_TEXT)
+        if parsed.isna().any():
+            raise bad(parsed.notna().to_numpy(), "0 or 1")
+        return parsed.astype("bool")
+    if typ is int:
+        ok = col.str.fullmatch(r"[+-]?\d+").to_numpy(dtype=bool)
+        if not ok.all():
+            raise bad(ok, "an integer")
+        try:
+            return col.astype("int64")
+        except (OverflowError, ValueError):
+            raise bad(np.array([abs(int(v)) < 2**63 for v in col]), "a 64-bit integer") from None
+    try:
+        return pd.Series(col.to_numpy().astype(np.float64), index=col.index)  # exact, like float(text)
+    except ValueError:
+        raise bad(pd.to_numeric(col, errors="coerce").notna().to_numpy() | col.str.lower().isin(
+            ["nan", "+nan", "-nan"]).to_numpy(), "a number") from None
+
+
+def read_table(path: str | os.PathLike, columns: Mapping, what: str = "record table") -> pd.DataFrame:
+    """Read a table written by `write_table` with `columns` ({name: type}) into a typed DataFrame;
+    `what` names the kind of table in the errors (one line each, naming the file)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no {what} at {path}: run the command that makes it "
                                 f"(see README, 'How data/ was made'), or check the path")
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt", newline="") as f:
-        rows = list(csv.reader(f))
-    header, body = (rows[0], rows[1:]) if rows else ([], [])
+    data = path.read_bytes()
+    if path.suffix == ".gz":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError, zlib.error) as e:
+            raise ValueError(f"{path} is not a complete gzip file (its name ends in .gz): {e}") from None
+    try:
+        text = data.decode()
+    except UnicodeDecodeError:
+        hint = " (gzip-compressed? name it .gz)" if data[:2] == b"\x1f\x8b" else ""
+        raise ValueError(f"{path} is not a text CSV{hint}") from None
+    if not text.strip():
+        raise ValueError(f"{path} is empty, not the expected {what}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # a long row: an error, not lost data
+            raw = pd.read_csv(io.StringIO(text), dtype=object, keep_default_na=False, na_values=[], index_col=False)
+    except pd.errors.ParserWarning:
+        raise ValueError(f"{path} is not a well-formed {what}: its rows have more fields than its header") from None
+    except (pd.errors.ParserError, ValueError) as e:
+        raise ValueError(f"{path} is not a well-formed {what}: {str(e).strip()}") from None
+    header = list(raw.columns)
     if header != list(columns):
         raise ValueError(f"{path} is not the expected {what}: columns {header}, expected {list(columns)}")
-    out = {}
-    for j, (name, typ) in enumerate(columns.items()):
-        vals = [r[j] for r in body]
-        if typ is str:
-            out[name] = np.array(vals, dtype=str)
-        elif typ is bool:
-            out[name] = np.array([v in ("1", "True") for v in vals], dtype=bool)
-        else:
-            out[name] = np.array(vals, dtype=np.float64 if typ is float else np.int64)
-    return out
+    empty = (raw == "").to_numpy()
+    if empty.any():
+        k, j = np.argwhere(empty)[0]
+        raise ValueError(f"{path}: data row {k + 1} has no value for {header[j]!r} (a short or damaged row)")
+    return pd.DataFrame({c: _parse(raw[c], typ, c, path) for c, typ in columns.items()})
 
 
-def write_records(path: str | os.PathLike, table: dict) -> None:
-    """Write a record table (dict of columns) as CSV, atomically; gzip if `path` ends in .gz."""
+def write_records(path: str | os.PathLike, table) -> None:
+    """Write a record table (DataFrame) as CSV, atomically; gzip if `path` ends in .gz."""
     write_table(path, table, COLUMNS)
 
 
-def read_records(path: str | os.PathLike) -> dict:
-    """Read a record table written by `write_records` into a dict of typed numpy columns."""
+def read_records(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a record table written by `write_records` into a DataFrame with `COLUMNS`' dtypes."""
     return read_table(path, COLUMNS)
 
 
-def select(table: dict, **where) -> dict:
-    """Rows of `table` whose columns equal the given values, e.g. `select(t, agent="dqn_s0")`."""
-    n = len(table["agent"])
-    mask = np.ones(n, bool)
+def provenance(path: str | os.PathLike) -> str:
+    """'made by: <command>': the command that made a table, from the `config.json` beside it.
+
+    `path`: a table file (its folder's config.json) or a run folder.
+    """
+    path = Path(path)
+    config = (path if path.is_dir() else path.parent) / "config.json"
+    if not config.is_file():
+        raise FileNotFoundError(f"no config.json at {config}: the folder of a run (train --out, study --out) "
+                                f"holds one beside its tables")
+    try:
+        command = json.loads(config.read_text())["command"]
+    except (ValueError, KeyError, TypeError):
+        raise ValueError(f"{config} is not a run's config (a JSON object with a 'command')") from None
+    return f"made by: {command}"
+
+
+def select(table: pd.DataFrame, **where) -> pd.DataFrame:
+    """Rows whose columns equal the given values, e.g. `select(t, agent="dqn_s0")`, numbered from 0."""
+    mask = np.ones(len(table), bool)
     for col, val in where.items():
-        mask &= table[col] == val
-    return {c: v[mask] for c, v in table.items()}
+        mask &= (table[col] == val).to_numpy()
+    return table[mask].reset_index(drop=True)
 
 
 def group_label(algo: str, msr: bool, eta: float) -> str:
@@ -117,11 +236,16 @@ def group_label(algo: str, msr: bool, eta: float) -> str:
     return f"{name} + MSR (η={eta:g})" if msr else name
 
 
-def groups(table: dict) -> dict[str, list[str]]:
+def labels(table: pd.DataFrame) -> pd.Series:
+    """The setting label (`group_label`) of every row, named "setting": `table.groupby(labels(table),
+    sort=False)` gives the settings in table order."""
+    codes = table.groupby(["algo", "msr", "eta"], sort=False, dropna=False).ngroup().to_numpy()
+    first = table.iloc[np.unique(codes, return_index=True)[1]]  # one row per setting, in code order
+    names = np.array([group_label(a, m, e) for a, m, e in zip(first["algo"], first["msr"], first["eta"])], object)
+    return pd.Series(names[codes], index=table.index, name="setting", dtype="str")
+
+
+def groups(table: pd.DataFrame) -> dict[str, list[str]]:
     """{setting label: [agent, ...]} in table order (one agent per seed)."""
-    out: dict[str, list[str]] = {}
-    for agent in dict.fromkeys(table["agent"]):
-        i = int(np.flatnonzero(table["agent"] == agent)[0])
-        label = group_label(str(table["algo"][i]), bool(table["msr"][i]), float(table["eta"][i]))
-        out.setdefault(label, []).append(str(agent))
-    return out
+    agents = table["agent"].groupby(labels(table), sort=False).unique()
+    return {label: [str(a) for a in names] for label, names in agents.items()}

@@ -8,9 +8,12 @@ sliders to them.
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
+from . import checks
 from .msr import MAX_GAIN, magnify, msr_reward
 from .plots import plot_curves
+from .records import labels
 
 __all__ = ["draw_magnify", "draw_sequence", "eta_explorer", "sequence_explorer", "curve_selector"]
 
@@ -18,6 +21,8 @@ __all__ = ["draw_magnify", "draw_sequence", "eta_explorer", "sequence_explorer",
 def draw_magnify(axes, eta: float, x_max: float = 20.0) -> None:
     """Left: f(x) = arctan(x·π/2/η) (eq. 11) with the thresholds ±η, where MSR starts to act.
     Right: the relative change MSR makes, (f(x) − λ), zero inside (−η, η), bounded by ±(π/2 − 1)."""
+    eta = checks.real(eta, "eta", 0.0, low_open=True)
+    x_max = checks.real(x_max, "x_max", 0.0, low_open=True)
     x = np.linspace(-x_max, x_max, 801)
     f = magnify(x, eta)
     lam = np.sign(x)
@@ -44,6 +49,7 @@ def draw_sequence(ax, rewards: np.ndarray, eta: float, title: str = "") -> int:
 
     Returns the number of modified transitions.
     """
+    eta = checks.real(eta, "eta", 0.0, low_open=True)
     rewards = np.asarray(rewards, dtype=float)
     prev = np.r_[np.nan, rewards[:-1]]
     stored, changed = msr_reward(rewards, prev, eta, return_mask=True)
@@ -102,23 +108,23 @@ def sequence_explorer(sequences: dict[str, np.ndarray], eta: float = 2.0):
     return _interactive(lambda eta, name: draw_sequence(ax, sequences[name], eta, name), fig, eta=slider, name=pick)
 
 
-def curve_selector(table: dict, column: str = "hit_rate", ylabel: str | None = None):
-    """Tick the groups (e.g. η values) whose mean curve and 95 % CI to draw."""
+def curve_selector(table: pd.DataFrame, column: str = "hit_rate", ylabel: str | None = None):
+    """Tick the settings (e.g. η values) of a record table whose mean curve and 95 % CI to draw."""
     import ipywidgets as w
     import matplotlib.pyplot as plt
 
-    from .records import groups
-
-    members = groups(table)
+    if column not in table:
+        raise ValueError(f"the table has no column {column!r}; it has {list(table.columns)}")
+    setting = labels(table)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
-    labels = list(members)
-    pick = w.SelectMultiple(options=labels, value=tuple(labels[:2]), description="groups", rows=len(labels))
+    names = list(setting.unique())
+    pick = w.SelectMultiple(options=names, value=tuple(names[:2]), description="settings", rows=len(names))
 
-    def draw(groups):
+    def draw(settings):
         ax.clear()
-        keep = np.isin(table["agent"], [a for g in groups for a in members[g]])
+        keep = setting.isin(settings)
         if keep.any():
-            plot_curves({c: v[keep] for c, v in table.items()}, column, ax=ax, ylabel=ylabel)
+            plot_curves(table[keep], column, ax=ax, ylabel=ylabel)
 
-    return _interactive(draw, fig, groups=pick)
+    return _interactive(draw, fig, settings=pick)

@@ -1,9 +1,34 @@
 """Paper metrics (§3.1, §4.2) and across-seed summaries."""
 
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 import pytest
 
-from msr_tutorial.metrics import average_reward, bootstrap_ci, convergence_episode, hit_rate, iqm, summarize
+from msr_tutorial.metrics import (
+    average_reward,
+    average_reward_by_group,
+    bootstrap_ci,
+    convergence_by_group,
+    convergence_episode,
+    hit_rate,
+    iqm,
+    paired_ci,
+    prob_improves,
+    summarize,
+)
+from msr_tutorial.records import read_records
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def tiny(n: int, agents: dict, **columns) -> pd.DataFrame:
+    """A record table of `n` episodes per agent; `agents`: {agent: (seed, msr, eta)}."""
+    specs = list(agents.values())
+    return pd.DataFrame({"agent": np.repeat(list(agents), n), "seed": np.repeat([s for s, _, _ in specs], n),
+                         "algo": "dqn", "msr": np.repeat([m for _, m, _ in specs], n),
+                         "eta": np.repeat([e for _, _, e in specs], n), **columns})
 
 
 def test_hit_rate_counts_the_last_100_episodes_over_100():
@@ -12,6 +37,8 @@ def test_hit_rate_counts_the_last_100_episodes_over_100():
     h = hit_rate(success)
     assert h[0] == 0 and h[149] == 0.5 and h[199] == 1.0
     assert hit_rate([True])[0] == 0.01  # a window not yet full counts missing episodes as failures
+    with pytest.raises(ValueError, match="window must be an integer >= 1"):
+        hit_rate(success, window=0)
 
 
 def test_convergence_episode_is_first_to_reach_80_percent():
@@ -29,36 +56,109 @@ def test_average_reward_window():
 
 def test_summaries():
     assert iqm([1, 2, 3, 4, 100, -100, 2.5, 3.5]) == pytest.approx(np.mean([2, 2.5, 3, 3.5]))
+    assert np.isnan(iqm([]))
     low, high = bootstrap_ci(np.arange(10.0))
     assert low < 4.5 < high and high - low < 6
+    assert bootstrap_ci([3.0]) == (3.0, 3.0) and np.isnan(bootstrap_ci([])).all()
     s = summarize([300, 400, None, 500])
     assert s["n"] == 3 and s["n_censored"] == 1 and s["mean"] == 400
+    assert summarize(pd.Series([300.0, np.nan, 500.0]))["n_censored"] == 1
     assert np.isnan(summarize([None])["mean"])
+    with pytest.raises(ValueError, match="level must be a finite number in"):
+        bootstrap_ci([1.0, 2.0], level=1.0)
+
+
+def test_iqm_is_the_interquartile_mean_it_always_was():
+    """scipy's trim_mean(v, 0.25) cuts floor(n/4) values at each end, as the sorted-slice definition
+    v[floor(n/4):ceil(3n/4)] did: the same (to float rounding: the sums run in another order) on
+    every size and on the committed UAV studies' E_c and R_a."""
+    def by_hand(v):
+        v = np.sort(np.asarray(v, dtype=float))
+        return v[int(np.floor(0.25 * v.size)):int(np.ceil(0.75 * v.size))].mean()
+
+    rng = np.random.default_rng(0)
+    for n in range(1, 40):
+        v = rng.normal(size=n)
+        assert iqm(v) == pytest.approx(by_hand(v), rel=1e-12, abs=1e-15)
+    for algo in ("dqn", "double", "dueling"):
+        table = read_records(DATA / "uav_study" / algo / "records.csv.gz")
+        for metric in (convergence_by_group(table), average_reward_by_group(table)):
+            for _, v in metric.groupby(level=0):
+                assert iqm(v) == pytest.approx(by_hand(v), rel=1e-12)
+
+
+def test_bootstrap_cis_match_the_hand_written_bootstrap_within_resampling_noise():
+    """The scipy CIs (`scipy.stats.bootstrap`, percentile, 10,000 resamples, seed 0) of E_c and R_a
+    on the committed UAV study, against the numbers the hand-written bootstrap (v1 `bootstrap_ci`:
+    resample seeds with `default_rng(0).integers`, `np.quantile`) printed for the same tables.
+
+    Tolerance: 3 % of the CI's width. Rerunning with 30 seeds showed each endpoint's resampling
+    noise to be 0.6-0.8 % of the width (sd), so 3 % is about 4 sd. With scipy 1.17.1 the numbers
+    are in fact identical: scipy draws the same indices from the same generator.
+    """
+    v1 = {"dqn": {"E_c": [(1246.6, 1293.8), (1277.8975, 1361.3)],
+                  "R_a": [(0.15815334682959722, 0.22640970217419604), (0.14745387171425847, 0.22882532865306568)]},
+          "double": {"E_c": [(1244.7, 1302.4025), (1283.7, 1350.1)],
+                     "R_a": [(0.1958458724239267, 0.2379677128963069), (0.1399400596794163, 0.22442690666513743)]},
+          "dueling": {"E_c": [(1289.6, 1359.3), (1293.3975, 1393.3025)],
+                      "R_a": [(0.19491584900601816, 0.2299022750734951), (0.15932482918338017, 0.23846982673683093)]}}
+    for algo, expected in v1.items():
+        table = read_records(DATA / "uav_study" / algo / "records.csv.gz")
+        for name, metric in (("E_c", convergence_by_group(table)), ("R_a", average_reward_by_group(table))):
+            summary = summarize(metric)
+            for (low, high), (_, got) in zip(expected[name], summary.iterrows()):
+                tol = 0.03 * (high - low)
+                assert got["ci_low"] == pytest.approx(low, abs=tol) and got["ci_high"] == pytest.approx(high, abs=tol)
+
+
+def test_paired_ci_resamples_seeds_in_pairs():
+    """The paired CI of the maze E_c difference equals the plain bootstrap of the per-seed
+    differences (notebook 01's numbers: [-58.8, +0.8] episodes over the 9 seeds both converged on)."""
+    ec = convergence_by_group(read_records(DATA / "maze_eta_sweep" / "records.csv"))
+    base, msr = ec["DQN"], ec["DQN + MSR (η=2)"]
+    both = base.notna() & msr.notna()
+    assert both.sum() == 9
+    low, high = paired_ci(msr, base)  # mean(base − msr)
+    assert (low, high) == pytest.approx(bootstrap_ci((base - msr)[both]))
+    assert (low, high) == pytest.approx((-58.78, 0.78), abs=0.01)
+    assert paired_ci({0: 1.0, 1: 3.0}, {1: 5.0, 2: 7.0}) == (2.0, 2.0)  # one shared seed
 
 
 def test_convergence_by_group_on_a_tiny_table():
-    from msr_tutorial.metrics import convergence_by_group
-
     n = 150
-    table = {"agent": np.repeat(["dqn_s0", "dqn_msr2_s0"], n), "algo": np.repeat(["dqn"], 2 * n),
-             "msr": np.repeat([False, True], n), "eta": np.repeat([np.nan, 2.0], n), "seed": np.zeros(2 * n, int),
-             "hit_rate": np.r_[np.linspace(0, 1, n), np.zeros(n)]}
-    assert convergence_by_group(table) == {"DQN": {0: 121}, "DQN + MSR (η=2)": {0: None}}  # 120/149 ≥ 0.8
+    table = tiny(n, {"dqn_s0": (0, False, np.nan), "dqn_msr2_s0": (0, True, 2.0)},
+                 hit_rate=np.r_[np.linspace(0, 1, n), np.zeros(n)])
+    ec = convergence_by_group(table)
+    assert ec.name == "E_c" and ec.index.names == ["setting", "seed"]
+    assert ec[("DQN", 0)] == 121 and np.isnan(ec[("DQN + MSR (η=2)", 0)])  # 120/149 ≥ 0.8; never: censored
+    summary = summarize(ec)
+    assert summary.index.tolist() == ["DQN", "DQN + MSR (η=2)"]
+    assert summary.loc["DQN", "mean"] == 121 and summary.loc["DQN + MSR (η=2)", "n_censored"] == 1
+    with pytest.raises(ValueError, match="two agents share a setting and seed"):
+        convergence_by_group(tiny(3, {"a": (0, False, np.nan), "b": (0, False, np.nan)}, hit_rate=np.zeros(6)))
 
 
 def test_prob_improves_pairs_by_seed_and_ranks_censored_last():
-    from msr_tutorial.metrics import prob_improves
     base = {0: 100, 1: 200, 2: None, 3: 50, 4: None}
     treated = {0: 90, 1: 250, 2: 300, 3: 50, 4: None, 9: 1}  # seed 9 has no partner
     p, n = prob_improves(base, treated)
     assert n == 5 and p == pytest.approx((1 + 0 + 1 + 0.5 + 0.5) / 5)
+    assert prob_improves(pd.Series(base, dtype=float), pd.Series(treated, dtype=float)) == (p, n)
     assert prob_improves({0: None}, {0: 10}) == (1.0, 1) and prob_improves({0: 10}, {0: None}) == (0.0, 1)
     assert np.isnan(prob_improves({0: 1}, {1: 1})[0])
 
 
+def test_prob_improves_on_the_uav_study():
+    """The values notebook 04 printed: P(MSR converges earlier) over 10 seeds."""
+    for algo, expected in (("dqn", 0.2), ("double", 0.4)):
+        ec = convergence_by_group(read_records(DATA / "uav_study" / algo / "records.csv.gz"))
+        base, msr = ec.index.get_level_values("setting").unique()
+        assert prob_improves(ec[base], ec[msr]) == (expected, 10)
+
+
 def test_average_reward_by_group_uses_the_window():
-    from msr_tutorial.metrics import average_reward_by_group
     n = 10
-    table = {"agent": np.array(["dqn_s0"] * n), "seed": np.zeros(n, int), "algo": np.array(["dqn"] * n),
-             "msr": np.zeros(n, bool), "eta": np.full(n, np.nan), "avg_raw_reward": np.arange(n, dtype=float)}
-    assert average_reward_by_group(table, 5, 10) == {"DQN": {0: np.mean([5, 6, 7, 8, 9])}}
+    table = tiny(n, {"dqn_s0": (0, False, np.nan), "dqn_s1": (1, False, np.nan)},
+                 avg_raw_reward=np.r_[np.arange(n), np.arange(n) + 10.0])
+    ra = average_reward_by_group(table, 5, 10)
+    assert ra.name == "R_a" and ra["DQN"].to_dict() == {0: np.mean([5, 6, 7, 8, 9]), 1: np.mean([15, 16, 17, 18, 19])}

@@ -5,10 +5,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
 
 from msr_tutorial import msr_reward  # noqa: E402
 from msr_tutorial.envs.uav import UAVSpec  # noqa: E402
-from msr_tutorial.plots import plot_curves, plot_lunar_rollout, plot_uav_rollout  # noqa: E402
+from msr_tutorial.plots import plot_curves, plot_lunar_rollout, plot_uav_rollout, seed_matrix  # noqa: E402
 
 
 def rollout(T=6, **extra):
@@ -41,11 +43,44 @@ def test_lunar_picture_shows_evenly_spaced_frames():
     plt.close("all")
 
 
+def curves_table() -> pd.DataFrame:
+    """Two DQN seeds over 4 episodes and one MSR seed over 3, rows in agent-then-episode order."""
+    return pd.DataFrame({"agent": ["dqn_s0"] * 4 + ["dqn_s1"] * 4 + ["dqn_msr2_s0"] * 3,
+                         "seed": [0] * 4 + [1] * 4 + [0] * 3, "algo": "dqn", "msr": [False] * 8 + [True] * 3,
+                         "eta": [np.nan] * 8 + [2.0] * 3, "episode": [1, 2, 3, 4, 1, 2, 3, 4, 1, 2, 3],
+                         "hit_rate": [0.0, 0.2, 0.4, 0.6, 0.2, 0.4, 0.6, 0.8, 0.5, 0.5, 1.0],
+                         "td_loss": [np.nan, np.nan, 1.0, 2.0, np.nan, 3.0, 3.0, 3.0, 1.0, 1.0, 1.0]})
+
+
+def test_seed_matrix_has_one_row_per_agent_in_table_order():
+    table = curves_table()
+    m = seed_matrix(table.iloc[[4, 5, 6, 7, 0, 1, 2, 3, 8, 9, 10]], "hit_rate")  # dqn_s1 first
+    assert list(m) == ["DQN", "DQN + MSR (η=2)"]
+    np.testing.assert_array_equal(m["DQN"], [[0.2, 0.4, 0.6, 0.8], [0.0, 0.2, 0.4, 0.6]])
+    np.testing.assert_array_equal(m["DQN + MSR (η=2)"], [[0.5, 0.5, 1.0]])
+    short = seed_matrix(table.drop(index=7), "td_loss")["DQN"]  # dqn_s1 without its last episode: cut to 3
+    np.testing.assert_array_equal(short, [[np.nan, np.nan, 1.0], [np.nan, 3.0, 3.0]])
+    with pytest.raises(ValueError, match="no column 'hitrate'"):
+        seed_matrix(table, "hitrate")
+
+
 def test_curves_band_contains_the_mean():
-    table = {"agent": np.repeat(["dqn_s0", "dqn_s1"], 4), "seed": np.repeat([0, 1], 4),
-             "algo": np.array(["dqn"] * 8), "msr": np.zeros(8, bool), "eta": np.full(8, np.nan),
-             "episode": np.tile(np.arange(1, 5), 2), "hit_rate": np.r_[0.0, 0.2, 0.4, 0.6, 0.2, 0.4, 0.6, 0.8]}
-    ax = plot_curves(table, "hit_rate")
+    ax = plot_curves(curves_table(), "hit_rate")
     assert np.allclose(ax.lines[0].get_ydata(), [0.1, 0.3, 0.5, 0.7])
-    assert ax.get_legend().get_texts()[0].get_text() == "DQN (2 seeds)"
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    assert band.min() == pytest.approx(0.0) and band.max() == pytest.approx(0.8)  # two seeds: the band spans both
+    one_seed = ax.collections[1].get_paths()[0].vertices[:, 1]
+    assert set(np.round(one_seed, 12)) <= {0.5, 1.0}  # one seed: the band is the line
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["DQN (2 seeds)", "DQN + MSR (η=2) (1 seeds)"]
+    plt.close("all")
+
+
+def test_curves_smooth_each_seed_with_a_trailing_mean():
+    ax = plot_curves(curves_table(), "hit_rate", smooth=2)
+    assert np.allclose(ax.lines[0].get_ydata(), [0.1, 0.2, 0.4, 0.6])  # (0.1), (0.1+0.3)/2, ...
+    assert ax.get_ylabel() == "hit rate (mean of 2)"
+    ax = plot_curves(curves_table(), "td_loss", smooth=3)  # NaN before learning starts: left out of the mean
+    np.testing.assert_allclose(ax.lines[1].get_ydata(), [1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="smooth must be an integer >= 1"):
+        plot_curves(curves_table(), smooth=0)
     plt.close("all")

@@ -6,6 +6,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from msr_tutorial.msr import MAX_GAIN  # noqa: E402
 from msr_tutorial.widgets import curve_selector, draw_magnify, draw_sequence, eta_explorer  # noqa: E402
@@ -35,8 +36,11 @@ def test_widgets_build_and_redraw():
     box = eta_explorer(1.0)
     slider = box.children[0].children[0]
     slider.value = 8.0  # triggers a redraw without error
-    table = {"agent": np.repeat(["dqn_s0", "dqn_msr2_s0"], 5), "algo": np.repeat(["dqn"], 10),
-             "msr": np.repeat([False, True], 5), "eta": np.repeat([np.nan, 2.0], 5),
-             "hit_rate": np.linspace(0, 1, 10)}
+    table = pd.DataFrame({"agent": np.repeat(["dqn_s0", "dqn_msr2_s0"], 5), "seed": 0, "algo": "dqn",
+                          "msr": np.repeat([False, True], 5), "eta": np.repeat([np.nan, 2.0], 5),
+                          "hit_rate": np.linspace(0, 1, 10)})
     selector = curve_selector(table)
-    selector.children[0].children[0].value = ("DQN",)
+    pick = selector.children[0].children[0]
+    assert pick.options == ("DQN", "DQN + MSR (η=2)") and pick.value == ("DQN", "DQN + MSR (η=2)")
+    pick.value = ("DQN + MSR (η=2)",)  # redraws with one setting
+    pick.value = ()  # nothing ticked: an empty plot, no error
