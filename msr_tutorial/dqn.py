@@ -12,6 +12,10 @@ Two ways to take a gradient step, with the same result:
   (`QNetwork.backward`) and one fused Adam kernel over the flat weights, 2-3× faster for these
   small networks (see bench/PROFILE.md). With `fused_adam=False` both give the same numbers
   bit for bit (tests/test_reference.py).
+
+The networks' own weight tensors never require grad (the autograd update's Parameter is a second
+tensor over the same memory), so acting and the fast update build no graph without any
+`torch.no_grad()`; at N = 1 that context manager would cost more than the greedy forward.
 """
 
 from __future__ import annotations
@@ -134,12 +138,10 @@ class DQN:
                    gamma=config.gamma, loss=config.loss, max_grad_norm=config.max_grad_norm,
                    fused_adam=config.fused_adam, update=config.update)
 
-    @torch.no_grad()
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a; θ) per agent: obs [n_agents, obs_dim] → actions [n_agents] int64."""
         return self.q_values(obs).argmax(axis=-1)
 
-    @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(s, ·; θ) per agent: obs [n_agents, obs_dim] → [n_agents, n_actions] float32."""
         return self.q_network(torch.from_numpy(obs).unsqueeze(1)).squeeze(1).numpy()
@@ -174,7 +176,6 @@ class DQN:
         self.optimizer.step()
         return loss.detach().numpy()
 
-    @torch.no_grad()
     def _fast_update(self, batch: Batch) -> np.ndarray:
         """`update` with the gradient of `loss` written out: dL/dQ at the taken action, then
         `QNetwork.backward`, then the fused Adam."""

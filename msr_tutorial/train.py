@@ -74,8 +74,9 @@ class Trainer:
         if not explore.all():
             actions = np.where(explore, actions, self.dqn.greedy_actions(self.obs))
 
-        # 2. The environment answers with its raw reward.
-        next_obs, reward, terminated, truncated, info = self.env.step(actions)
+        # 2. The environment answers with its raw reward. (Python ints: a Box2D env checks them
+        # several times faster than numpy's.)
+        next_obs, reward, terminated, truncated, info = self.env.step(actions.tolist())
         next_obs, done = _float32(next_obs), terminated | truncated
 
         # 3. MSR (eq. 8-13): the reward to store. The raw reward is untouched and kept for metrics.
