@@ -20,7 +20,8 @@ import pandas as pd
 from . import checks
 from .records import frame, read_table, write_table
 
-__all__ = ["EVAL_COLUMNS", "SOLVED", "evaluate_models", "greedy_q", "write_eval", "read_eval", "eval_summary"]
+__all__ = ["EVAL_COLUMNS", "SOLVED", "evaluate_models", "epsilon_greedy", "greedy_q", "write_eval", "read_eval",
+           "eval_summary"]
 
 EVAL_COLUMNS = {"agent": str, "seed": int, "algo": str, "msr": bool, "eta": float, "eval_episode": int,
                 "env_seed": int, "raw_return": float, "steps": int, "success": bool}
@@ -74,6 +75,24 @@ def _greedy_policy(dqn):
         actions = np.zeros(len(obs), np.int64)
         actions[active] = greedy_q(dqn, obs[active]).argmax(axis=1)
         return actions
+    return policy
+
+
+def epsilon_greedy(dqn, epsilon: float, seeds):
+    """A saved one-agent DQN (as `load_model` gives) as a `rollout` policy: greedy, except that in
+    env i a share `epsilon` of the actions is random, drawn from a generator seeded with seeds[i]
+    (each env its own, so an episode depends only on its env's seed, not on the other envs)."""
+    epsilon = checks.real(epsilon, "epsilon", 0, 1)
+    rngs = [np.random.default_rng(checks.seed(s, "seeds")) for s in seeds]
+
+    def policy(obs, active):
+        q = greedy_q(dqn, obs)  # Q(s, ·) [n_envs, n_actions]
+        actions = q.argmax(axis=1)
+        for i in np.flatnonzero(active):
+            if rngs[i].random() < epsilon:
+                actions[i] = rngs[i].integers(q.shape[1])
+        return actions
+
     return policy
 
 

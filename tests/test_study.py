@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from msr_tutorial import read_records, study
+from msr_tutorial import Config, read_records, study
+from msr_tutorial.checkpoints import load_model
 from msr_tutorial.evaluate import EVAL_SEED, eval_summary, evaluate_models, read_eval
-from msr_tutorial.train import Config
 
 
 def test_study_runs_parts_and_skips_finished_ones(tmp_path, monkeypatch):
@@ -119,3 +119,18 @@ def test_read_eval_rejects_another_table(tmp_path):
     write_table(tmp_path / "t.csv", {"a": np.arange(2)}, ["a"])
     with pytest.raises(ValueError, match="is not the expected evaluation table"):
         read_eval(tmp_path / "t.csv")
+
+
+def test_epsilon_greedy_policy_is_greedy_at_zero_and_per_env_seeded():
+    from msr_tutorial.evaluate import epsilon_greedy
+    from msr_tutorial.rollouts import greedy_rollouts, rollout
+
+    dqn, _, _ = load_model("data/models/maze_dqn_msr/dqn_msr2_s0.pt")
+    (greedy,) = rollout("maze", epsilon_greedy(dqn, 0.0, [0]), seeds=[0])
+    (reference,) = greedy_rollouts(dqn, [0], "maze", seed=0)
+    np.testing.assert_array_equal(greedy.actions, reference.actions)
+    several = rollout("maze", epsilon_greedy(dqn, 0.3, range(5)), seeds=range(5))
+    (alone,) = rollout("maze", epsilon_greedy(dqn, 0.3, [3]), seeds=[3])  # env 3 on its own
+    np.testing.assert_array_equal(several[3].actions, alone.actions)
+    with pytest.raises(ValueError, match="epsilon must be a finite number in"):
+        epsilon_greedy(dqn, 1.5, [0])
