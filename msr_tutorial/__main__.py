@@ -136,7 +136,8 @@ def _train(args: dict, argv) -> int:
     config = Config.for_env(args.pop("env", "maze"), **args)
     callbacks, recorder = [], None
     if record:
-        from .record import Recorder, check_scene_env
+        from .record import Recorder
+        from .scenes import check_scene_env
         check_scene_env(config.env)  # before any training: no scene, no recording
         recorder = Recorder(record, every=every, frame_every=frame_every)
         callbacks.append(recorder)

@@ -21,10 +21,12 @@ from .config import Config
 from .dqn import DQN
 from .records import atomic_write_bytes
 
-__all__ = ["MODEL_FORMAT", "save_checkpoint", "load_checkpoint", "save_models", "load_model", "saved_config",
-           "check_writable"]
+__all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "save_checkpoint", "load_checkpoint", "save_models", "load_model",
+           "saved_config", "check_writable"]
 
 MODEL_FORMAT = "msr_tutorial.model/1"
+CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/2"
+"""Version 2: the trainer holds the MSR state and a Gymnasium vector env (version 1, unmarked, did not)."""
 
 _TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "msr", "buffer", "rand", "obs", "global_step",
                   "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows",
@@ -40,7 +42,7 @@ def _torch_bytes(obj) -> bytes:
 
 def save_checkpoint(trainer, path: Path) -> None:
     """Write the trainer's whole state to `path` (atomically)."""
-    state = {"config": dataclasses.asdict(trainer.config),
+    state = {"format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(trainer.config),
              "trainer": {k: getattr(trainer, k) for k in _TRAINER_STATE},
              "dqn": trainer.dqn.state_dict()}
     atomic_write_bytes(path, _torch_bytes(state))
@@ -63,7 +65,14 @@ def load_checkpoint(path: Path, config: Config):
     """The `Trainer` saved at `path`, which must have been made with `config`."""
     from .train import Trainer
 
-    state = torch.load(path, weights_only=False)
+    try:
+        state = torch.load(path, weights_only=False)
+    except Exception as e:  # damaged or not a checkpoint at all
+        raise ValueError(f"the checkpoint {path} cannot be read ({str(e).splitlines()[0]}); delete it to "
+                         f"start the run afresh") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"the checkpoint {path} was written by another version of msr_tutorial; finish the run "
+                         f"with that version, or delete the checkpoint to start afresh")
     if saved_config(state["config"], path) != saved_config(dataclasses.asdict(config), path):
         raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
                          f"arguments, or start afresh in another out_dir")

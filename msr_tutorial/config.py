@@ -75,11 +75,10 @@ class Config:
     max_grad_norm: float | None = None
     """clip each agent's gradient norm to this; None: no clipping"""
     fused_adam: bool = True
-    """torch's fused Adam kernel (fast); off: its foreach kernel, bit-identical to per-layer torch.optim.Adam"""
+    """torch's fused Adam kernel (fast); off: its foreach kernel (rounds differently in the last bit)"""
     update: str = "fast"
     """fast: the hand-written backward and one Adam over all weights (the default); autograd: the
-    readable `DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam` (with fused_adam False, the
-    same table bit for bit)"""
+    readable `DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam` (the same table bit for bit)"""
     terminal_scale: float = 1.0
     """ablation: multiply the stored reward of terminating transitions by this (raw rewards unchanged)"""
     env_kwargs: dict = field(default_factory=dict)

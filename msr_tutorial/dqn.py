@@ -10,8 +10,8 @@ Two ways to take a gradient step, with the same result:
   for one network; `loss.sum().backward()` and `torch.optim.Adam` do the rest. Read this one.
 - `update="fast"` (the default): the same loss with its gradient written out by hand
   (`QNetwork.backward`) and one fused Adam kernel over the flat weights, 2-3× faster for these
-  small networks (see bench/PROFILE.md). With `fused_adam=False` both give the same numbers
-  bit for bit (tests/test_reference.py).
+  small networks (see bench/PROFILE.md). Both give the same numbers bit for bit, with the fused
+  Adam kernel or without (tests/test_reference.py).
 
 The networks' own weight tensors never require grad (the autograd update's Parameter is a second
 tensor over the same memory), so acting and the fast update build no graph without any
@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch.optim.adam import adam as functional_adam
 
+from . import checks
 from .networks import QNetwork
 from .replay import Batch
 
@@ -105,29 +106,28 @@ class DQN:
         gamma: discount γ.
         loss: "mse" (the paper's squared TD error) or "huber" (smooth L1).
         max_grad_norm: clip each agent's gradient to this global norm; None = no clipping.
-        fused_adam: (fast update) torch's fused Adam kernel (one pass over the weights); False:
-            its foreach kernel, which matches `torch.optim.Adam(foreach=True)` bit for bit.
+        fused_adam: torch's fused Adam kernel (one pass over the weights); False: its foreach
+            kernel. Either way both updates give the same numbers.
         update: "fast" or "autograd" (see the module docstring).
     """
 
     def __init__(self, algo: str, seeds, obs_dim: int, n_actions: int, hidden=(64, 64), lr: float = 1e-4,
                  gamma: float = 0.9, loss: str = "mse", max_grad_norm: float | None = None,
                  fused_adam: bool = True, update: str = "fast"):
-        for value, name, options in ((algo, "algo", ALGOS), (loss, "loss", ("mse", "huber")),
-                                     (update, "update", UPDATES)):
-            if value not in options:
-                raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
+        checks.choice(algo, "algo", ALGOS)
+        checks.choice(loss, "loss", ("mse", "huber"))
+        checks.choice(update, "update", UPDATES)
         rngs = [np.random.default_rng(np.random.SeedSequence([int(s), 0x5EED])) for s in seeds]
         self.algo, self.gamma, self.loss_kind, self.max_grad_norm = algo, gamma, loss, max_grad_norm
         self.update_kind = update
         self.q_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network = QNetwork(rngs, obs_dim, n_actions, hidden, dueling=algo == "dueling")
         self.target_network.copy_from(self.q_network)
+        # A Parameter over the same memory as the online network's weights, for `loss`: what
+        # autograd differentiates and Adam steps is what the network computes with.
+        self.parameters = torch.nn.Parameter(self.q_network.flat)
         if update == "autograd":
-            # A Parameter over the same memory as the online network's weights: what Adam steps
-            # is what the network computes with.
-            self.parameters = torch.nn.Parameter(self.q_network.flat)
-            self.optimizer = torch.optim.Adam([self.parameters], lr=lr, foreach=True)
+            self.optimizer = torch.optim.Adam([self.parameters], lr=lr, fused=fused_adam, foreach=not fused_adam)
         else:
             self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
 
@@ -153,16 +153,21 @@ class DQN:
         y = r* + γ (1 − terminated) Q(s', argmax_a' Q(s', a'; θ); θ⁻)  (eq. 5, Double DQN)
         loss = mean over the batch of (Q(s, a; θ) − y)²  (or Huber), with r* the stored reward.
         """
-        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
-        action = torch.from_numpy(batch.action).unsqueeze(-1)
-        with torch.no_grad():
-            next_q_online = self.q_network(next_obs) if self.algo == "double" else None
-            y = td_target(torch.from_numpy(batch.reward), torch.from_numpy(batch.terminated),
-                          self.target_network(next_obs), self.gamma, next_q_online)
+        obs, action, y = self._inputs(batch)
         q = self.q_network.forward_with(self.parameters, obs).gather(-1, action).squeeze(-1)  # [n, b]
         if self.loss_kind == "mse":
             return (q - y).square().mean(dim=1)
         return F.smooth_l1_loss(q, y, reduction="none").mean(dim=1)
+
+    def _inputs(self, batch: Batch):
+        """The minibatch as tensors and its TD targets (no gradient flows into y):
+        obs [n, b, obs_dim], action [n, b, 1], y [n, b]."""
+        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
+        action = torch.from_numpy(batch.action).unsqueeze(-1)
+        next_q_online = self.q_network(next_obs) if self.algo == "double" else None
+        y = td_target(torch.from_numpy(batch.reward), torch.from_numpy(batch.terminated),
+                      self.target_network(next_obs), self.gamma, next_q_online)
+        return obs, action, y
 
     def update(self, batch: Batch) -> np.ndarray:
         """One gradient step for every agent on its minibatch; returns each agent's TD loss [n]."""
@@ -179,11 +184,7 @@ class DQN:
     def _fast_update(self, batch: Batch) -> np.ndarray:
         """`update` with the gradient of `loss` written out: dL/dQ at the taken action, then
         `QNetwork.backward`, then the fused Adam."""
-        obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
-        action = torch.from_numpy(batch.action).unsqueeze(-1)
-        next_q_online = self.q_network(next_obs) if self.algo == "double" else None
-        y = td_target(torch.from_numpy(batch.reward), torch.from_numpy(batch.terminated),
-                      self.target_network(next_obs), self.gamma, next_q_online)
+        obs, action, y = self._inputs(batch)
         q_all = self.q_network.forward_train(obs)
         diff = q_all.gather(-1, action).squeeze(-1) - y  # [n, b]
         inv_b = 1.0 / diff.shape[1]

@@ -56,7 +56,8 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.Dat
         if env_name is not None and config.env != env_name:
             raise ValueError(f"all models must come from one env: {path} is {config.env!r}, not {env_name!r}")
         env_name = config.env
-        runs = rollout(config.env, _greedy_policy(dqn), range(seed, seed + episodes), config.env_kwargs)
+        env_seeds = range(seed, seed + episodes)
+        runs = rollout(config.env, epsilon_greedy(dqn, 0.0, env_seeds), env_seeds, config.env_kwargs)
         ret = np.array([e.raw_return for e in runs])
         success = np.array([e.success for e in runs])
         if config.env in SOLVED:  # an env without its own success flag: solved episodes succeed
@@ -67,28 +68,21 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.Dat
     return frame(rows, EVAL_COLUMNS)
 
 
-def _greedy_policy(dqn):
-    """A `rollouts.rollout` policy: the greedy actions of a one-agent `dqn`, its Q-values computed
-    for the running envs' observations only (a matmul over another number of rows can round
-    differently); finished envs get action 0, which `rollout` ignores."""
-    def policy(obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        actions = np.zeros(len(obs), np.int64)
-        actions[active] = greedy_q(dqn, obs[active]).argmax(axis=1)
-        return actions
-    return policy
-
-
 def epsilon_greedy(dqn, epsilon: float, seeds):
     """A saved one-agent DQN (as `load_model` gives) as a `rollout` policy: greedy, except that in
     env i a share `epsilon` of the actions is random, drawn from a generator seeded with seeds[i]
-    (each env its own, so an episode depends only on its env's seed, not on the other envs)."""
+    (each env its own, so an episode depends only on its env's seed, not on the other envs).
+    Q-values are computed for the running envs' observations only (a matmul over another number
+    of rows can round differently); finished envs get action 0, which `rollout` ignores."""
     epsilon = checks.real(epsilon, "epsilon", 0, 1)
     rngs = [np.random.default_rng(checks.seed(s, "seeds")) for s in seeds]
 
-    def policy(obs, active):
-        q = greedy_q(dqn, obs)  # Q(s, ·) [n_envs, n_actions]
-        actions = q.argmax(axis=1)
-        for i in np.flatnonzero(active):
+    def policy(obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        actions = np.zeros(len(obs), np.int64)
+        running = np.flatnonzero(active)
+        q = greedy_q(dqn, obs[running])  # Q(s, ·) [running envs, n_actions]
+        actions[running] = q.argmax(axis=1)
+        for i in running:
             if rngs[i].random() < epsilon:
                 actions[i] = rngs[i].integers(q.shape[1])
         return actions

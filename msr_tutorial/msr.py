@@ -27,8 +27,10 @@ MAX_GAIN = np.pi / 2 - 1
 
 
 def _check_positive(value, name: str) -> np.ndarray:
+    """`value` (a number or an array of them, no bools) as float64, every element finite and > 0."""
+    is_bool = np.asarray(value).dtype == np.bool_
     arr = np.asarray(value, dtype=np.float64)
-    if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
+    if is_bool or not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
         raise ValueError(f"{name} must be finite and > 0 (allowed range: 0 < {name} < inf), got {value!r}")
     return arr
 

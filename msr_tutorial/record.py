@@ -30,12 +30,9 @@ import numpy as np
 
 from . import checks
 from .scenes import (
-    FRAME_DOWNSCALE,
-    FRAME_JPEG_QUALITY,
     SCENE_ENVS,
     Rollout,
     Scene,
-    check_scene_env,
     import_rerun,
     read_series,
     scene_for,
@@ -43,9 +40,7 @@ from .scenes import (
 )
 
 __all__ = ["Recorder", "log_training", "log_static", "log_rollout", "make_blueprint", "record_model",
-           "check_recording_path", "read_recording", "rollouts_from_recording", "show",
-           # the scenes' names, importable from here as before
-           "FRAME_DOWNSCALE", "FRAME_JPEG_QUALITY", "Rollout", "Scene", "SCENE_ENVS", "scene_for", "check_scene_env"]
+           "check_recording_path", "read_recording", "rollouts_from_recording", "show"]
 
 RAW, MSR_COLOR, MARK = [31, 119, 180], [255, 127, 14], [214, 39, 40]
 SCALARS = {  # entity under agents/<agent>/ → record table column (or derived)

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["COLUMNS", "atomic_write_bytes", "frame", "read_table", "write_table", "read_records", "write_records",
-           "provenance", "select", "group_label", "labels", "groups"]
+           "provenance", "select", "group_label", "labels"]
 
 COLUMNS = {
     "agent": str,            # e.g. "dqn_msr2_s3": algo, MSR setting, seed
@@ -243,9 +243,3 @@ def labels(table: pd.DataFrame) -> pd.Series:
     first = table.iloc[np.unique(codes, return_index=True)[1]]  # one row per setting, in code order
     names = np.array([group_label(a, m, e) for a, m, e in zip(first["algo"], first["msr"], first["eta"])], object)
     return pd.Series(names[codes], index=table.index, name="setting", dtype="str")
-
-
-def groups(table: pd.DataFrame) -> dict[str, list[str]]:
-    """{setting label: [agent, ...]} in table order (one agent per seed)."""
-    agents = table["agent"].groupby(labels(table), sort=False).unique()
-    return {label: [str(a) for a in names] for label, names in agents.items()}

@@ -114,7 +114,9 @@ def rollout(env, policy: Policy, seeds: Sequence[int | None], env_kwargs: dict |
     observations are exactly those of N separate Gymnasium envs reset with the same seeds and
     given the same actions.
     """
-    seeds = list(seeds)
+    seeds = [None if s is None else checks.seed(s, "seeds") for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must name at least one env seed (or None)")
     if steps is not None:
         steps = checks.count(steps, "steps")
     frame_every = checks.count(frame_every, "frame_every", 0)

@@ -37,11 +37,11 @@ UAV_TERMINAL_GAIN = 1.55
 `terminal_gain("uav", 2.0)` (1.546), rounded. A test checks it against a fresh measurement."""
 
 
-def terminal_gain(env: str = "uav", eta: float = 2.0, n_envs: int = 64, steps: int = 5000, seed: int = 0):
+def terminal_gain(env: str = "uav", eta: float = 2.0, num_envs: int = 64, steps: int = 5000, seed: int = 0):
     """Median r*/r that MSR gives terminating transitions, measured under a uniform random policy.
 
-    Runs `n_envs` copies of `env` for `steps` steps (`rollouts.rollout`, env i reset with seed
-    `seed·n_envs + i`, finished envs restarted) and applies `msr_reward` to each terminal reward
+    Runs `num_envs` copies of `env` for `steps` steps (`rollouts.rollout`, env i reset with seed
+    `seed·num_envs + i`, finished envs restarted) and applies `msr_reward` to each terminal reward
     with the previous step's raw reward (none at an episode's first step). Returns (median,
     number of terminal transitions with a nonzero reward).
     """
@@ -49,11 +49,11 @@ def terminal_gain(env: str = "uav", eta: float = 2.0, n_envs: int = 64, steps: i
     from .msr import msr_reward
     from .rollouts import rollout
 
-    vec = make_env(env, n_envs)
+    vec = make_env(env, num_envs)
     rng = np.random.default_rng(seed)
     try:
-        episodes = rollout(vec, lambda obs, active: rng.integers(0, vec.single_action_space.n, n_envs),
-                           range(seed * n_envs, (seed + 1) * n_envs), steps=steps)
+        episodes = rollout(vec, lambda obs, active: rng.integers(0, vec.single_action_space.n, num_envs),
+                           range(seed * num_envs, (seed + 1) * num_envs), steps=steps)
     finally:
         vec.close()
     ends = [e.raw_rewards for e in episodes if e.terminated and e.raw_rewards[-1] != 0]

@@ -49,8 +49,7 @@ class Trainer:
         self.obs_dim = int(np.prod(self.env.single_observation_space.shape))
         self.n_actions = int(self.env.single_action_space.n)
         self.dqn = DQN.from_config(c, seeds, self.obs_dim, self.n_actions)
-        self.msr = MSRTransform([s["msr"] for s in self.specs],
-                                [s["eta"] if s["msr"] else 1.0 for s in self.specs], c.sigma)
+        self.msr = MSRTransform([s["msr"] for s in self.specs], [s["eta"] for s in self.specs], c.sigma)
         self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim)
         self.rand = AgentRandom(seeds)
         self.obs = _float32(self.env.reset(seed=seeds)[0])

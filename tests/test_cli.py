@@ -45,5 +45,13 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
     assert e.value.code == 2 and "not writable" in capsys.readouterr().err
 
 
+def test_update_autograd_from_the_command_line(tmp_path):
+    args = ["train", "--seeds", "0", "--msr", *QUICK]
+    assert main([*args, "--out", str(tmp_path / "a"), "--update", "autograd", "--no-fused-adam"]) == 0
+    assert main([*args, "--out", str(tmp_path / "f"), "--no-fused-adam"]) == 0
+    a, f = read_records(tmp_path / "a" / "records.csv"), read_records(tmp_path / "f" / "records.csv")
+    assert a.equals(f) and '"update": "autograd"' in (tmp_path / "a" / "config.json").read_text()
+
+
 def test_parse_seeds():
     assert parse_seeds("0-3") == (0, 1, 2, 3) and parse_seeds("1,4-5") == (1, 4, 5)

@@ -288,7 +288,7 @@ def test_reset_mask_restarts_only_the_masked_envs():
 def test_make_env_gives_a_sync_vector_env_without_autoreset_for_other_envs():
     env = make_env("lunar", 3)
     assert isinstance(env, gym.vector.SyncVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
-    refs = [gym.make(ENV_IDS["lunar"]) for _ in range(3)]  # what the trainer used to step in a loop
+    refs = [gym.make(ENV_IDS["lunar"]) for _ in range(3)]  # N separate Gymnasium envs
     obs, _ = env.reset(seed=[7, 8, 9])
     np.testing.assert_array_equal(obs, [r.reset(seed=7 + i)[0] for i, r in enumerate(refs)])
     rng, n_ends = np.random.default_rng(0), 0
@@ -320,7 +320,7 @@ def test_success_of_reads_the_mask():
 
 @pytest.mark.parametrize("args, match", [
     (("nope", 2), "env must be one of"),
-    (("maze", 0), "n_envs must be an integer >= 1"),
+    (("maze", 0), "num_envs must be an integer >= 1"),
     (("maze", 2, {"colour": 1}), "env_kwargs .* do not fit env 'maze'"),
     (("maze", 2, {"max_steps": 0}), "max_steps must be an integer >= 1"),
     (("lunar", 1, {"colour": 1}), "env_kwargs .* do not fit env 'lunar'"),

@@ -89,7 +89,7 @@ def test_iqm_is_the_interquartile_mean_it_always_was():
 
 def test_bootstrap_cis_match_the_hand_written_bootstrap_within_resampling_noise():
     """The scipy CIs (`scipy.stats.bootstrap`, percentile, 10,000 resamples, seed 0) of E_c and R_a
-    on the committed UAV study, against the numbers the hand-written bootstrap (v1 `bootstrap_ci`:
+    on the committed UAV study, against the numbers the hand-written bootstrap (`bootstrap_ci` at commit 0fb18bd:
     resample seeds with `default_rng(0).integers`, `np.quantile`) printed for the same tables.
 
     Tolerance: 3 % of the CI's width. Rerunning with 30 seeds showed each endpoint's resampling

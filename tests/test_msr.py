@@ -110,3 +110,9 @@ def test_transform_tracks_prev_per_agent_and_resets():
     assert stored.tolist() == [1.0, 1.0] and not mod.any()
     with pytest.raises(ValueError, match="raw_reward must be finite"):
         t(np.array([np.nan, 1.0]), np.array([False, False]))
+
+
+def test_eta_and_sigma_are_numbers_not_bools():
+    for kwargs in ({"eta": True}, {"eta": 2.0, "sigma": True}):
+        with pytest.raises(ValueError, match="must be finite and > 0"):
+            msr_reward(10.0, 1.0, **kwargs)

@@ -12,16 +12,8 @@ from msr_tutorial.__main__ import main
 from msr_tutorial.checkpoints import save_models
 from msr_tutorial.envs.maze import GridMaze
 from msr_tutorial.envs.uav import DEFAULT_OBSTACLES, UAVSearch
-from msr_tutorial.record import (
-    FRAME_DOWNSCALE,
-    Recorder,
-    check_scene_env,
-    make_blueprint,
-    read_recording,
-    record_model,
-    rollouts_from_recording,
-    scene_for,
-)
+from msr_tutorial.record import Recorder, make_blueprint, read_recording, record_model, rollouts_from_recording
+from msr_tutorial.scenes import FRAME_DOWNSCALE, check_scene_env, scene_for
 from msr_tutorial.train import Trainer
 
 CONFIG = Config(seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100, buffer_size=2000,

@@ -15,7 +15,6 @@ from msr_tutorial.records import (
     COLUMNS,
     frame,
     group_label,
-    groups,
     labels,
     provenance,
     read_records,
@@ -169,18 +168,19 @@ def test_provenance_reads_the_command_beside_a_table(tmp_path):
         provenance(tmp_path)
 
 
-def test_labels_groups_and_select():
+def test_labels_and_select():
     rows = [row(agent=f"dqn{'_msr2' if m else ''}_s{s}", seed=s, msr=m, eta=2.0 if m else float("nan"), episode=e)
             for m in (False, True) for s in (3, 1) for e in (1, 2)]
     table = frame(rows + [row(agent="double_s0", algo="double", episode=e) for e in (1, 2)])
     assert labels(table).tolist() == ["DQN"] * 4 + ["DQN + MSR (η=2)"] * 4 + ["Double DQN"] * 2
-    assert groups(table) == {"DQN": ["dqn_s3", "dqn_s1"], "DQN + MSR (η=2)": ["dqn_msr2_s3", "dqn_msr2_s1"],
-                             "Double DQN": ["double_s0"]}
+    agents = table["agent"].groupby(labels(table), sort=False).unique()
+    assert agents.map(list).to_dict() == {"DQN": ["dqn_s3", "dqn_s1"], "Double DQN": ["double_s0"],
+                                          "DQN + MSR (η=2)": ["dqn_msr2_s3", "dqn_msr2_s1"]}
     assert [k for k, _ in table.groupby(labels(table), sort=False)] == ["DQN", "DQN + MSR (η=2)", "Double DQN"]
     rows = select(table, agent="dqn_msr2_s1")
     assert rows["episode"].tolist() == [1, 2] and rows["seed"][0] == 1  # numbered from 0
     assert group_label("dueling", True, 0.5) == "Dueling DQN + MSR (η=0.5)"
-    assert labels(frame([])).tolist() == [] and groups(frame([])) == {}
+    assert labels(frame([])).tolist() == []
 
 
 def test_evaluation_table_round_trip_and_summary(tmp_path):

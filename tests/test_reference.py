@@ -3,12 +3,13 @@
 - `reference_<algo>.csv.gz` were made by the trainer before the speed work (autograd and a
   per-layer `torch.optim.Adam(foreach=True)`). With `fused_adam=False`, today's fast update
   (hand-written backward, flat parameters, cached draws) reproduces them bit for bit, and so does
-  `update="autograd"` (`DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam`).
+  `update="autograd"` (`DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam`), fused or not.
 - `reference_fused_<algo>.csv.gz` pin the default (fused Adam, whose rounding differs in the last
   bit) against unintended changes.
-- `v1_<name>.csv.gz` were made by version 1 of the package (before the Core v2 restructuring: MSR
-  inside the replay buffer, home-grown batched envs, numpy-dict tables) on the maze, the UAV task
-  and LunarLander (`V1_CONFIGS`); the restructured trainer reproduces them bit for bit.
+- `v1_<name>.csv.gz` were made at commit 0fb18bd (before the restructuring into config.py,
+  checkpoints.py, rollouts.py, Gymnasium vector envs and pandas tables, when MSR ran inside the
+  replay buffer) on the maze, the UAV task and LunarLander (`V1_CONFIGS`); today's trainer
+  reproduces them bit for bit.
 After an intended change of learning, rewrite the fused ones and say so in the commit:
     python tests/test_reference.py
 """
@@ -45,7 +46,7 @@ V1_CONFIGS = {
                                         episodes=50, learning_starts=100, buffer_size=2000, eps_decay_steps=500,
                                         hidden=(16,), fused_adam=False),
 }
-"""The short runs the v1 trainer made `v1_<name>.csv.gz` with."""
+"""The short runs that made `v1_<name>.csv.gz` at commit 0fb18bd."""
 
 
 def assert_same_table(table, expected):
@@ -61,11 +62,12 @@ def test_trainer_reproduces_reference_table(algo, fused):
     assert_same_table(train(reference_config(algo, fused), progress=False), expected)
 
 
+@pytest.mark.parametrize("fused", [False, True], ids=["foreach", "fused"])
 @pytest.mark.parametrize("algo", ALGOS)
-def test_autograd_update_equals_fast_update_without_fused_adam(algo):
+def test_autograd_update_equals_fast_update(algo, fused):
     """The readable update (autograd, torch.optim.Adam) and the fast one give the same table."""
-    expected = read_records(DATA / f"reference_{algo}.csv.gz")
-    assert_same_table(train(reference_config(algo, False, update="autograd"), progress=False), expected)
+    expected = read_records(DATA / f"reference{'_fused' if fused else ''}_{algo}.csv.gz")
+    assert_same_table(train(reference_config(algo, fused, update="autograd"), progress=False), expected)
 
 
 def test_autograd_update_on_the_maze_with_msr():

@@ -1,4 +1,5 @@
-"""Replay (raw and stored reward, MSR at store time) and the batched DQN family."""
+"""Replay (it stores the raw and the stored reward it is given), MSR in the training step, and the
+batched DQN family."""
 
 import numpy as np
 import pytest
@@ -29,6 +30,24 @@ def test_replay_stores_what_it_is_given_raw_beside_stored():
     assert isinstance(buf.sample(np.zeros((2, 1), np.int64)), Batch)
 
 
+def test_replay_ring_wraps_and_samples_per_agent():
+    buf = make_buffer(capacity=3)
+    for t in range(5):
+        add(buf, t, [0.1 * t, -0.1 * t])
+    assert buf.size == 3 and buf.pos == 2
+    assert sorted(buf.obs[0, :, 0].tolist()) == [2.0, 3.0, 4.0]
+    obs, action, reward, next_obs, term = buf.sample(np.array([[0, 1], [2, 2]]))
+    assert obs.shape == (2, 2, 2) and action.shape == reward.shape == term.shape == (2, 2)
+    assert obs[1, 0, 0] == buf.obs[1, 2, 0] and np.all(next_obs == obs + 1)
+    assert reward[1, 0] == buf.reward[1, 2]
+
+
+@pytest.mark.parametrize("bad", [0, -1, True, 2.5])
+def test_replay_rejects_bad_capacity(bad):
+    with pytest.raises(ValueError, match="^capacity must be an integer >= 1"):
+        make_buffer(capacity=bad)
+
+
 def test_msr_transform_rewrites_saltations_and_resets_each_episode():
     msr = MSRTransform([True, False], 2.0)
     no = np.array([False, False])
@@ -42,18 +61,25 @@ def test_msr_transform_rewrites_saltations_and_resets_each_episode():
 
 def test_trainer_step_stores_msr_reward_and_terminal_ablation():
     """The loop applies MSR (and the terminal-scale ablation) before the buffer: with MSR off
-    and terminal_scale 1.5, terminating transitions are stored × 1.5, all else raw."""
+    and terminal_scale 1.5, terminating transitions are stored × 1.5, all else raw; with both, the
+    terminating rewards MSR stored are scaled."""
     from msr_tutorial.config import Config
     from msr_tutorial.train import Trainer
 
-    for kwargs in ({"msr": True}, {"terminal_scale": 1.5}):
+    for kwargs in ({"msr": True}, {"terminal_scale": 1.5}, {"msr": True, "terminal_scale": 1.5}):
         trainer = Trainer(Config(seeds=(0, 1), learning_starts=10**6, **kwargs))
         for _ in range(300):
             trainer.step()
         b = trainer.buffer
         raw, stored, term = b.raw_reward[:, :300], b.reward[:, :300], b.terminated[:, :300].astype(bool)
         assert term.any()
-        if "msr" in kwargs:
+        if "msr" in kwargs and "terminal_scale" in kwargs:  # the ablation scales what MSR stored
+            plain = Trainer(Config(seeds=(0, 1), learning_starts=10**6, msr=True))
+            for _ in range(300):
+                plain.step()
+            np.testing.assert_array_equal(stored[term], np.float32(plain.buffer.reward[:, :300][term] * 1.5))
+            np.testing.assert_array_equal(stored[~term], plain.buffer.reward[:, :300][~term])
+        elif "msr" in kwargs:
             assert (raw != stored).any() and (raw[term] != stored[term]).any()
         else:
             np.testing.assert_array_equal(stored[term], np.float32(raw[term] * 1.5))
@@ -169,3 +195,13 @@ def test_agent_random_streams_depend_only_on_seed():
     u = AgentRandom([0]).uniform(0, AgentRandom.EXPLORE, 20_000)
     assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.01
     assert not np.array_equal(a.uniform(1, 0, 4), a.uniform(2, 0, 4))
+
+
+@pytest.mark.parametrize("loss", ["mse", "huber"])
+def test_loss_is_the_loss_the_fast_update_reports(loss):
+    """`DQN.loss` (what notebook 00 shows) works on any DQN and is the TD loss the fast update steps on."""
+    dqn = DQN("double", [0, 1], 2, 4, hidden=(16,), loss=loss)
+    data = Batch(*batch(2))
+    value = dqn.loss(data)
+    assert value.shape == (2,) and value.requires_grad
+    np.testing.assert_array_equal(value.detach().numpy(), dqn.update(data))

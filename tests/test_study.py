@@ -38,19 +38,19 @@ def test_uav_study_is_table_1_plus_the_terminal_ablation():
 
 
 def test_uav_terminal_gain_is_msr_measured_factor():
-    gain, n = study.terminal_gain("uav", 2.0, n_envs=32, steps=2000, seed=1)  # a fresh sample
+    gain, n = study.terminal_gain("uav", 2.0, num_envs=32, steps=2000, seed=1)  # a fresh sample
     assert n > 1000 and abs(gain - study.UAV_TERMINAL_GAIN) < 0.01
-    assert study.terminal_gain("maze", 2.0, n_envs=8, steps=300)[0] > 1  # a goal or wall: magnified
+    assert study.terminal_gain("maze", 2.0, num_envs=8, steps=300)[0] > 1  # a goal or wall: magnified
 
 
-def test_terminal_gain_is_what_v1_measured():
-    """The value the v1 code gave (one seed, a short run): the rollout loop changed nothing."""
-    assert study.terminal_gain("uav", 2.0, n_envs=16, steps=500) == (1.5464368573734608, 762)
+def test_terminal_gain_is_what_commit_0fb18bd_measured():
+    """The value the code at commit 0fb18bd gave (one seed, a short run): the rollout loop changed nothing."""
+    assert study.terminal_gain("uav", 2.0, num_envs=16, steps=500) == (1.5464368573734608, 762)
 
 
-def test_evaluate_models_reproduces_the_v1_evaluation():
+def test_evaluate_models_reproduces_the_evaluation_of_commit_0fb18bd():
     """tests/data/v1_eval_uav.csv.gz: `write_eval(path, evaluate_models([the two committed UAV
-    models], 10))` with the v1 code."""
+    models], 10))` at commit 0fb18bd."""
     from pathlib import Path
 
     data = Path(__file__).parent / "data"

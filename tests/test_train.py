@@ -169,3 +169,44 @@ def test_resume_from_a_checkpoint_saved_before_a_field_existed(tmp_path):
     del meta["config"]["terminal_scale"]
     (tmp_path / "config.json").write_text(json.dumps(meta))
     assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
+
+
+def test_autograd_run_resumes_to_the_same_table(tmp_path):
+    config = Config(seeds=(0,), msr=True, checkpoint_every=100, update="autograd", max_grad_norm=1.0, **QUICK)
+    full = train(config, progress=False)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > full["global_step"].max() // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
+
+
+def test_checkpoint_of_another_version_or_damaged_is_a_clear_error(tmp_path):
+    import torch
+    config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > 300:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    ckpt = tmp_path / "checkpoint.pt"
+    state = torch.load(ckpt, weights_only=False)
+    del state["format"]  # as the unmarked checkpoints of commit 0fb18bd
+    torch.save(state, ckpt)
+    with pytest.raises(ValueError, match="written by another version of msr_tutorial"):
+        train(config, tmp_path, resume=True, progress=False)
+    ckpt.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="cannot be read .*delete it to start the run afresh"):
+        train(config, tmp_path, resume=True, progress=False)
+
+
+def test_an_env_with_a_vector_env_of_its_own_trains_through_the_sync_vector_env():
+    """CartPole registers its own vector env (which autoresets); ours go through Gymnasium's sync one."""
+    table = train(Config(env="CartPole-v1", seeds=(0, 1), episodes=3, learning_starts=50, hidden=(8,)),
+                  progress=False)
+    assert len(table) == 6 and (table["steps"] > 0).all()

@@ -34,11 +34,15 @@ CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"], "uav", ENV_IDS["uav"]}
 """Envs whose batched form is plain numpy state, so a training checkpoint can hold it."""
 
 
-def make_env(env: str, n_envs: int, env_kwargs: dict | None = None, **make_kwargs) -> VectorEnv:
-    """`n_envs` copies of `env` (a short name from `ENV_IDS` or any registered Gymnasium id) as one
+OWN_VECTOR_ENVS = (ENV_IDS["maze"], ENV_IDS["uav"])
+"""Our envs, whose batched numpy form Gymnasium makes through their `vector_entry_point`."""
+
+
+def make_env(env: str, num_envs: int, env_kwargs: dict | None = None, **make_kwargs) -> VectorEnv:
+    """`num_envs` copies of `env` (a short name from `ENV_IDS` or any registered Gymnasium id) as one
     `VectorEnv` without autoreset.
 
-    Envs with a `vector_entry_point` (ours) are made in that mode: `env_kwargs` go to the batched
+    Our envs (`OWN_VECTOR_ENVS`) are made through their `vector_entry_point`: `env_kwargs` go to the batched
     class. Any other env becomes `gym.make_vec(..., vectorization_mode="sync")` with
     `AutoresetMode.DISABLED`: `env_kwargs` and `make_kwargs` (e.g. `render_mode="rgb_array"`) go to
     each `gym.make`; such a vector env refuses to step a finished sub-env until it is reset.
@@ -46,16 +50,16 @@ def make_env(env: str, n_envs: int, env_kwargs: dict | None = None, **make_kwarg
     kwargs the env does not take, an env that cannot be made) raises a one-line `ValueError`.
     """
     kwargs = dict(env_kwargs or {})
-    n_envs = checks.count(n_envs, "n_envs")
+    num_envs = checks.count(num_envs, "num_envs")
     env_id = ENV_IDS.get(env, env)
     if not isinstance(env_id, str) or env_id not in gym.registry:
         raise ValueError(f"env must be one of {sorted(ENV_IDS)} or a registered Gymnasium id, got {env!r}")
     try:
-        if gym.spec(env_id).vector_entry_point is not None:
-            vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+        if env_id in OWN_VECTOR_ENVS:
+            vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                                **kwargs, **make_kwargs)
         else:
-            vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync",
+            vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
                                vector_kwargs={"autoreset_mode": AutoresetMode.DISABLED}, **kwargs, **make_kwargs)
     except TypeError as e:  # an unknown keyword argument
         raise ValueError(f"env_kwargs {kwargs} do not fit env {env!r}: {e}") from None
