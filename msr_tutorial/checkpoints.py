@@ -30,7 +30,7 @@ CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/2"
 
 _TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "msr", "buffer", "rand", "obs", "global_step",
                   "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows",
-                  "final_params")
+                  "eval_rows", "final_params")
 """Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
 
 

@@ -83,6 +83,11 @@ class Config:
     """ablation: multiply the stored reward of terminating transitions by this (raw rewards unchanged)"""
     env_kwargs: dict = field(default_factory=dict)
     """keyword arguments for the environment's constructor"""
+    eval_every: int = 0
+    """greedy (ε = 0) evaluation of every agent every this many global steps, on `eval_episodes`
+    held-out episodes shared by all agents, written to evals.csv.gz (0: none)"""
+    eval_episodes: int = 20
+    """episodes of each greedy evaluation during training"""
     checkpoint_every: int = 20_000
     """write a resumable checkpoint every this many global steps (needs out_dir; 0: never)"""
     threads: int = 1
@@ -123,7 +128,8 @@ class Config:
             checks.count(width, "hidden", 1, MAX_WIDTH)
         for name, low in (("episodes", 1), ("batch_size", 1), ("buffer_size", 1), ("train_freq", 1),
                           ("target_update_interval", 1), ("threads", 1), ("learning_starts", 0),
-                          ("eps_decay_steps", 0), ("checkpoint_every", 0)):
+                          ("eps_decay_steps", 0), ("checkpoint_every", 0), ("eval_every", 0),
+                          ("eval_episodes", 1)):
             checks.count(getattr(self, name), name, low)
         if self.batch_size > min(self.buffer_size, 2**20):
             raise ValueError(f"batch_size must be at most buffer_size (and 2**20), got {self.batch_size!r}")

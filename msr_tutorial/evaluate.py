@@ -7,6 +7,11 @@ with env seeds `seed, seed + 1, ...` (the same episodes for every agent, so agen
 on equal terms) and returns one row per episode with the environment's raw return. `success` is
 the env's own `info["success"]` (maze, UAV); for LunarLander, which has none, it is "solved": a
 return of at least 200.
+
+`evaluate_agents` is the same greedy evaluation during training, in lockstep: every agent of a
+running batch on one fixed set of held-out episodes (`TRAINING_EVAL_SEED`...), one row per agent
+with its success rate, mean raw return, mean length and timeout rate (`EVALS_COLUMNS`): a measure
+of learning speed that exploration (ε) does not cap.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ import pandas as pd
 from . import checks
 from .records import frame, read_table, write_table
 
-__all__ = ["EVAL_COLUMNS", "SOLVED", "evaluate_models", "epsilon_greedy", "greedy_q", "write_eval", "read_eval",
-           "eval_summary"]
+__all__ = ["EVAL_COLUMNS", "EVALS_COLUMNS", "SOLVED", "evaluate_models", "evaluate_agents", "epsilon_greedy",
+           "greedy_q", "write_eval", "read_eval", "write_evals", "read_evals", "eval_summary"]
 
 EVAL_COLUMNS = {"agent": str, "seed": int, "algo": str, "msr": bool, "eta": float, "eval_episode": int,
                 "env_seed": int, "raw_return": float, "steps": int, "success": bool}
@@ -29,8 +34,16 @@ EVAL_COLUMNS = {"agent": str, "seed": int, "algo": str, "msr": bool, "eta": floa
 SOLVED = {"lunar": 200.0}
 """Return at or above which an episode counts as solved (Gymnasium's LunarLander threshold)."""
 
+EVALS_COLUMNS = {"agent": str, "seed": int, "algo": str, "msr": bool, "eta": float, "global_step": int,
+                 "episode": int, "success_rate": float, "mean_return": float, "mean_steps": float,
+                 "timeout_rate": float}
+"""The table of greedy evaluations during training: one row per agent and evaluation; `episode` is
+the number of training episodes the agent had finished at `global_step`."""
+
 EVAL_SEED = 1_000_000
-"""First env seed of the evaluation episodes: far from the seeds training resets with."""
+"""First env seed of the final evaluation episodes: far from the seeds training resets with."""
+TRAINING_EVAL_SEED = 2_000_000
+"""First env seed of the evaluations during training (another block: the final ones stay unseen)."""
 
 
 def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.DataFrame:
@@ -90,6 +103,40 @@ def epsilon_greedy(dqn, epsilon: float, seeds):
     return policy
 
 
+def evaluate_agents(trainer, agents, episodes: int, seed: int = TRAINING_EVAL_SEED) -> list[dict]:
+    """Greedy (ε = 0) episodes of the trainer's `agents` (indices), all at once: `episodes`
+    episodes each, env seeds `seed, seed + 1, ...` (the same for every agent), raw rewards. One
+    row per agent (`EVALS_COLUMNS`). Reads the networks only: training goes on exactly as without.
+    """
+    import torch
+
+    from .rollouts import rollout
+
+    c, dqn = trainer.config, trainer.dqn
+    agents = np.asarray(agents, dtype=np.int64)
+    n = dqn.q_network.n_agents
+
+    def policy(obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        per_agent = np.zeros((n, episodes, obs.shape[1]), np.float32)  # every agent's Q in one forward
+        per_agent[agents] = obs.reshape(len(agents), episodes, -1)
+        q = dqn.q_network(torch.from_numpy(per_agent))[agents]  # [len(agents), episodes, n_actions]
+        return q.argmax(dim=-1).reshape(-1).numpy()
+
+    runs = rollout(c.env, policy, [seed + k for _ in agents for k in range(episodes)], c.env_kwargs)
+    rows = []
+    for j, i in enumerate(agents):
+        mine = runs[j * episodes:(j + 1) * episodes]
+        ret = np.array([e.raw_return for e in mine])
+        success = ret >= SOLVED[c.env] if c.env in SOLVED else np.array([e.success for e in mine])
+        spec = trainer.specs[i]
+        rows.append({"agent": spec["agent"], "seed": spec["seed"], "algo": c.algo, "msr": spec["msr"],
+                     "eta": spec["eta"], "global_step": trainer.global_step, "episode": int(trainer.episode_count[i]),
+                     "success_rate": float(success.mean()), "mean_return": float(ret.mean()),
+                     "mean_steps": float(np.mean([e.steps for e in mine])),
+                     "timeout_rate": float(np.mean([e.truncated for e in mine]))})
+    return rows
+
+
 def greedy_q(dqn, obs: np.ndarray) -> np.ndarray:
     """Q-values [m, n_actions] of a one-agent DQN (as `load_model` gives) at m observations."""
     import torch
@@ -106,6 +153,16 @@ def write_eval(path: str | os.PathLike, table) -> None:
 def read_eval(path: str | os.PathLike) -> pd.DataFrame:
     """Read a table written by `write_eval` into a DataFrame with `EVAL_COLUMNS`' dtypes."""
     return read_table(path, EVAL_COLUMNS, "evaluation table")
+
+
+def write_evals(path: str | os.PathLike, table) -> None:
+    """Write a table of evaluations during training (`EVALS_COLUMNS`) as CSV(.gz), atomically."""
+    write_table(path, table, EVALS_COLUMNS)
+
+
+def read_evals(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a table written by `write_evals`."""
+    return read_table(path, EVALS_COLUMNS, "table of evaluations during training")
 
 
 def eval_summary(table: pd.DataFrame, solved: float | None = None) -> pd.DataFrame:

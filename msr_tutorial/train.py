@@ -60,6 +60,7 @@ class Trainer:
         self.ep_len, self.ep_modified, self.ep_updates = (np.zeros(n, np.int64) for _ in range(3))
         self.successes: list[list[bool]] = [[] for _ in range(n)]
         self.rows: list[dict] = []
+        self.eval_rows: list[dict] = []  # greedy evaluations during training (config.eval_every)
         self.final_params: dict[int, list[torch.Tensor]] = {}  # weights when the agent finished
 
     def step(self) -> np.ndarray:
@@ -107,6 +108,10 @@ class Trainer:
             self._record(finished, success_of(info, self.n_agents), epsilon)
             next_obs = _float32(self.env.reset(options={"reset_mask": done})[0])
         self.obs = next_obs
+
+        # 8. Every eval_every steps, the greedy policies on held-out episodes (they only read θ).
+        if c.eval_every and self.global_step % c.eval_every == 0:
+            self._evaluate()
         return finished
 
     def _record(self, finished: np.ndarray, success: np.ndarray, epsilon: float) -> None:
@@ -132,6 +137,21 @@ class Trainer:
             })
         for acc in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates, self.ep_loss):
             acc[finished] = 0
+
+    def _evaluate(self) -> None:
+        """Append a greedy evaluation of every agent still training to `eval_rows`."""
+        from .evaluate import evaluate_agents
+
+        running = np.flatnonzero(self.episode_count < self.config.episodes)
+        if running.size:
+            self.eval_rows.extend(evaluate_agents(self, running, self.config.eval_episodes))
+
+    def evals(self):
+        """The greedy evaluations during training so far (a DataFrame, `evaluate.EVALS_COLUMNS`)."""
+        from .evaluate import EVALS_COLUMNS
+
+        order = {s["agent"]: k for k, s in enumerate(self.specs)}
+        return frame(sorted(self.eval_rows, key=lambda r: (order[r["agent"]], r["global_step"])), EVALS_COLUMNS)
 
     @property
     def done(self) -> bool:
@@ -197,13 +217,15 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     """Train the config's agents in one batch; return the record table (a DataFrame).
 
     With `out_dir`: writes `config.json` (with `command`, the line that made it, if given),
-    `records.csv` at every checkpoint and at the end, and `checkpoint.pt` every
+    `records.csv` (and with `config.eval_every`, `evals.csv.gz`) at every checkpoint and at the
+    end, and `checkpoint.pt` every
     `config.checkpoint_every` global steps (removed when the run completes). `records_file`
     names the table (`records.csv.gz` for a compressed one). `resume=True`
     continues from `checkpoint.pt` if there is one; a finished run is not retrained.
     With `model_dir`, each agent's final Q-network is saved there (`save_models`).
     """
     from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models, saved_config
+    from .evaluate import write_evals
 
     if model_dir is not None:
         check_writable(Path(model_dir))
@@ -235,14 +257,19 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     trainer = load_checkpoint(ckpt, config) if resume and ckpt.exists() else Trainer(config)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": False}, indent=2).encode())
 
+    def write_tables(t: Trainer, table):
+        write_records(records_path, table)
+        if config.eval_every:
+            write_evals(out / "evals.csv.gz", t.evals())
+
     def checkpoint(t: Trainer):
         save_checkpoint(t, ckpt)
-        write_records(records_path, t.table())
+        write_tables(t, t.table())
 
     table = trainer.run(callbacks, progress, checkpoint)
     if model_dir is not None:
         save_models(trainer, model_dir)
-    write_records(records_path, table)
+    write_tables(trainer, table)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": True}, indent=2).encode())
     ckpt.unlink(missing_ok=True)
     return table

@@ -210,3 +210,50 @@ def test_an_env_with_a_vector_env_of_its_own_trains_through_the_sync_vector_env(
     table = train(Config(env="CartPole-v1", seeds=(0, 1), episodes=3, learning_starts=50, hidden=(8,)),
                   progress=False)
     assert len(table) == 6 and (table["steps"] > 0).all()
+
+
+def test_greedy_evaluation_during_training_leaves_the_record_table_unchanged(table, tmp_path):
+    config = Config(seeds=(0, 1), msr=True, baseline=True, eval_every=200, eval_episodes=5, **QUICK)
+    assert_tables_equal(train(config, tmp_path, progress=False), table)
+    from msr_tutorial.evaluate import EVALS_COLUMNS, read_evals
+
+    evals = read_evals(tmp_path / "evals.csv.gz")
+    assert list(evals.columns) == list(EVALS_COLUMNS)
+    assert (evals["global_step"] % 200 == 0).all() and evals["success_rate"].between(0, 1).all()
+    assert evals["agent"].unique().tolist() == table["agent"].unique().tolist()
+    for _, rows in evals.groupby("agent"):
+        assert rows["episode"].is_monotonic_increasing and rows["global_step"].is_monotonic_increasing
+        assert (rows["episode"] < config.episodes).all()  # agents are evaluated while they train
+    first = evals[evals["global_step"] == 200]
+    assert len(first) == 4 and first["mean_steps"].gt(0).all()
+
+
+def test_greedy_evaluation_is_resumed_and_counts_timeouts(tmp_path):
+    config = Config(seeds=(0,), checkpoint_every=100, eval_every=50, eval_episodes=3,
+                    env_kwargs={"max_steps": 1}, **{**QUICK, "episodes": 300})  # one step an episode
+    full = train(config, tmp_path / "full", progress=False)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > full["global_step"].max() // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path / "cut", callbacks=[interrupt], progress=False)
+    train(config, tmp_path / "cut", resume=True, progress=False)
+    from msr_tutorial.evaluate import read_evals
+
+    whole, resumed = read_evals(tmp_path / "full" / "evals.csv.gz"), read_evals(tmp_path / "cut" / "evals.csv.gz")
+    assert whole.equals(resumed) and len(whole) > 0
+    assert (whole["mean_steps"] == 1.0).all() and whole["timeout_rate"].mean() > 0.5  # max_steps 1: timeouts
+
+
+@pytest.mark.parametrize("env, every", [("uav", 5), ("lunar", 40)])
+def test_greedy_evaluation_on_the_uav_task_and_lunar_lander(env, every):
+    from msr_tutorial.train import Trainer
+
+    trainer = Trainer(Config.for_env(env, seeds=(0, 1), msr=True, episodes=3, eval_every=every, eval_episodes=2,
+                                     learning_starts=20, hidden=(8,), buffer_size=500, checkpoint_every=0))
+    trainer.run(progress=False)
+    evals = trainer.evals()
+    assert len(evals) >= 2 and set(evals["agent"]) <= {"dqn_msr2_s0", "dqn_msr2_s1", "dqn_msr5_s0", "dqn_msr5_s1"}
+    assert evals["mean_steps"].gt(0).all() and evals["success_rate"].isin([0.0, 0.5, 1.0]).all()
