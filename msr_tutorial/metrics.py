@@ -25,7 +25,8 @@ from . import checks
 from .records import group_label
 
 __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
-           "convergence_by_group", "prob_improves", "average_reward_by_group"]
+           "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
+           "sign_flip_p", "holm", "paired_comparison", "greedy_convergence"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
@@ -152,6 +153,21 @@ def convergence_by_group(table: pd.DataFrame, threshold: float = 0.8) -> pd.Seri
     return _per_agent(table, "hit_rate", lambda h: convergence_episode(h, threshold), "E_c")
 
 
+def convergence_steps_by_group(table: pd.DataFrame, threshold: float = 0.8) -> pd.Series:
+    """Training E_c in global steps (the batch's step count at the end of the E_c episode), indexed
+    like `convergence_by_group`; NaN where censored. Steps, unlike episodes, do not depend on how
+    long the episodes before convergence were."""
+    threshold = checks.real(threshold, "threshold", 0.0, 1.0)
+
+    def step_at_ec(rows: pd.DataFrame) -> float:
+        ec = convergence_episode(rows["hit_rate"].to_numpy(), threshold)
+        return float("nan") if ec is None else float(rows["global_step"].to_numpy()[ec - 1])
+
+    episodes = convergence_by_group(table, threshold)
+    steps = table.groupby("agent", sort=False)[["hit_rate", "global_step"]].apply(step_at_ec)
+    return pd.Series(steps.to_numpy(dtype=float), index=episodes.index, name="E_c_steps")
+
+
 def average_reward_by_group(table: pd.DataFrame, start: int = 4000, end: int = 5000) -> pd.Series:
     """R_a of every agent over episodes (start, end]: a Series indexed by (setting, seed)."""
     return _per_agent(table, "avg_raw_reward", lambda a: average_reward(a, start, end), "R_a")
@@ -178,3 +194,67 @@ def prob_improves(base, treated) -> tuple[float, int]:
     a, b = (np.where(np.isnan(x), np.inf, x) for x in _paired(base, treated))
     wins = np.where(a == b, 0.5, (b < a).astype(float))
     return (float(wins.mean()) if wins.size else float("nan")), int(wins.size)
+
+
+def sign_flip_p(differences) -> float:
+    """Exact two-sided sign-flip (paired permutation) p-value of mean(differences) = 0.
+
+    Under the null hypothesis each per-seed difference is as likely to have either sign; the
+    p-value is the share of all 2^n sign assignments whose |mean| is at least the observed one
+    (n ≤ 20: 2^20 assignments at most). NaN differences (censored pairs) are left out.
+    """
+    d = _floats(differences)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return float("nan")
+    if d.size > 20:
+        raise ValueError(f"differences must hold at most 20 values for an exact test, got {d.size}")
+    signs = 1 - 2 * ((np.arange(2 ** d.size)[:, None] >> np.arange(d.size)) & 1)  # [2^n, n] of ±1
+    means = np.abs(signs @ d) / d.size
+    observed = abs(d.mean())
+    return float(np.mean(means >= observed - 1e-12 * max(1.0, observed)))
+
+
+def holm(p_values) -> np.ndarray:
+    """Holm's step-down adjusted p-values (family-wise error across one table's comparisons)."""
+    p = _floats(p_values)
+    order = np.argsort(p)
+    m = p.size
+    adjusted = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
+    out = np.empty(m)
+    out[order] = adjusted
+    return out
+
+
+def paired_comparison(base, treated, n_boot: int = 10_000, level: float = 0.95, seed: int = 0) -> dict:
+    """MSR − baseline paired by seed: {n, mean_diff, ci_low, ci_high, p} over the seeds both have a
+    finite value for (a censored E_c leaves its pair out; n says how many remain). The CI is the
+    paired percentile bootstrap (`paired_ci`), p the exact sign-flip p-value (`sign_flip_p`)."""
+    a, b = _paired(base, treated)
+    ok = np.isfinite(a) & np.isfinite(b)
+    diff = b[ok] - a[ok]
+    low, high = paired_ci(base, treated, n_boot, level, seed) if ok.sum() > 1 else (float("nan"), float("nan"))
+    return {"n": int(ok.sum()), "mean_diff": float(diff.mean()) if diff.size else float("nan"),
+            "ci_low": low, "ci_high": high, "p": sign_flip_p(diff)}
+
+
+def greedy_convergence(evals: pd.DataFrame, threshold: float = 0.8, consecutive: int = 2) -> pd.DataFrame:
+    """Greedy E_c per agent from a table of evaluations during training (`evaluate.EVALS_COLUMNS`):
+    the first evaluation that starts a run of `consecutive` evaluations with greedy success ≥
+    `threshold`, as its global step and its episode count; NaN where none does (censored).
+    Unlike the training E_c it is not capped by ε. Indexed by (setting, seed), like the
+    `*_by_group` functions."""
+    from .records import labels
+
+    checks.count(consecutive, "consecutive")
+
+    def first(rows: pd.DataFrame) -> pd.Series:
+        ok = (rows["success_rate"].to_numpy() >= threshold - 1e-12).astype(int)
+        run = np.convolve(ok, np.ones(consecutive, int), "valid") == consecutive  # run starting at k
+        k = int(np.argmax(run)) if run.any() else None
+        return pd.Series({"greedy_ec_step": np.nan if k is None else float(rows["global_step"].iloc[k]),
+                          "greedy_ec_episode": np.nan if k is None else float(rows["episode"].iloc[k])})
+
+    ordered = evals.sort_values(["agent", "global_step"], kind="stable")
+    columns = ["success_rate", "global_step", "episode"]
+    return ordered.groupby([labels(ordered), ordered["seed"]], sort=False)[columns].apply(first)

@@ -6,19 +6,25 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from msr_tutorial.evaluate import EVALS_COLUMNS
 from msr_tutorial.metrics import (
     average_reward,
     average_reward_by_group,
     bootstrap_ci,
     convergence_by_group,
     convergence_episode,
+    convergence_steps_by_group,
+    greedy_convergence,
     hit_rate,
+    holm,
     iqm,
     paired_ci,
+    paired_comparison,
     prob_improves,
+    sign_flip_p,
     summarize,
 )
-from msr_tutorial.records import read_records
+from msr_tutorial.records import frame, read_records
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 
@@ -162,3 +168,49 @@ def test_average_reward_by_group_uses_the_window():
                  avg_raw_reward=np.r_[np.arange(n), np.arange(n) + 10.0])
     ra = average_reward_by_group(table, 5, 10)
     assert ra.name == "R_a" and ra["DQN"].to_dict() == {0: np.mean([5, 6, 7, 8, 9]), 1: np.mean([15, 16, 17, 18, 19])}
+
+
+def test_sign_flip_p_is_exact():
+    import itertools
+
+    assert sign_flip_p([1.0] * 10) == 2 / 1024  # only all + and all − reach |mean| = 1
+    assert sign_flip_p([1.0, -1.0]) == 1.0
+    d = np.random.default_rng(3).normal(0.5, 1, 8)
+    means = [abs(np.mean(np.array(s) * d)) for s in itertools.product((1, -1), repeat=8)]
+    assert sign_flip_p(d) == pytest.approx(np.mean(np.array(means) >= abs(d.mean()) - 1e-12))
+    assert np.isnan(sign_flip_p([np.nan]))
+
+
+def test_holm_adjusts_step_down():
+    np.testing.assert_allclose(holm([0.01, 0.04, 0.03]), [0.03, 0.06, 0.06])
+    np.testing.assert_allclose(holm([0.5, 0.9]), [1.0, 1.0])
+
+
+def test_paired_comparison_pairs_by_seed_and_drops_censored_pairs():
+    base = pd.Series({0: 1.0, 1: 2.0, 2: 3.0, 3: np.nan})
+    treated = pd.Series({3: 9.0, 2: 5.0, 1: 3.0, 0: 2.0})
+    result = paired_comparison(base, treated)
+    assert result["n"] == 3 and result["mean_diff"] == pytest.approx(4 / 3)
+    assert result["p"] == 0.25 and result["ci_low"] <= 4 / 3 <= result["ci_high"]
+
+
+def test_greedy_convergence_needs_two_consecutive_evaluations():
+    def rows(agent, seed, msr, rates):
+        return [{"agent": agent, "seed": seed, "algo": "dqn", "msr": msr, "eta": 2.0 if msr else float("nan"),
+                 "global_step": 100 * (k + 1), "episode": 10 * (k + 1), "success_rate": r, "mean_return": 0.0,
+                 "mean_steps": 5.0, "timeout_rate": 0.0} for k, r in enumerate(rates)]
+
+    evals = frame(rows("dqn_s0", 0, False, [0.2, 0.9, 0.5, 0.8, 0.85]) + rows("dqn_msr2_s0", 0, True, [0.9, 0.1, 0.3]),
+                  EVALS_COLUMNS)
+    ec = greedy_convergence(evals)
+    assert ec.loc[("DQN", 0)].tolist() == [400.0, 40.0]  # 0.9 alone does not count
+    assert ec.loc[("DQN + MSR (η=2)", 0)].isna().all()  # censored
+
+
+def test_training_convergence_in_steps_is_the_global_step_of_the_ec_episode():
+    table = read_records(DATA / "uav_study" / "dqn" / "records.csv.gz")
+    episodes, steps = convergence_by_group(table), convergence_steps_by_group(table)
+    assert steps.index.equals(episodes.index)
+    row = table[(table["agent"] == "dqn_s0") & (table["episode"] == episodes[("DQN", 0)])]
+    assert steps[("DQN", 0)] == row["global_step"].item()
+    assert (steps.dropna().diff().abs() > 0).any() and steps.notna().equals(episodes.notna())
