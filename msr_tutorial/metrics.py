@@ -22,7 +22,7 @@ import pandas as pd
 from scipy import stats
 
 from . import checks
-from .records import group_label
+from .records import labels
 
 __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
            "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
@@ -137,9 +137,7 @@ def _per_agent(table: pd.DataFrame, column: str, metric, name: str) -> pd.Series
         raise ValueError(f"the table has no column {column!r}")
     agents = table.groupby("agent", sort=False)
     first = agents[["algo", "msr", "eta", "seed"]].head(1)
-    index = pd.MultiIndex.from_arrays(
-        [[group_label(a, m, e) for a, m, e in zip(first["algo"], first["msr"], first["eta"])],
-         first["seed"].to_numpy()], names=["setting", "seed"])
+    index = pd.MultiIndex.from_arrays([labels(first).to_numpy(), first["seed"].to_numpy()], names=["setting", "seed"])
     if index.has_duplicates:
         raise ValueError(f"two agents share a setting and seed: {index[index.duplicated()][0]}")
     values = agents[column].agg(lambda v: metric(v.to_numpy()))
@@ -244,8 +242,6 @@ def greedy_convergence(evals: pd.DataFrame, threshold: float = 0.8, consecutive:
     `threshold`, as its global step and its episode count; NaN where none does (censored).
     Unlike the training E_c it is not capped by ε. Indexed by (setting, seed), like the
     `*_by_group` functions."""
-    from .records import labels
-
     checks.count(consecutive, "consecutive")
 
     def first(rows: pd.DataFrame) -> pd.Series:
