@@ -1,7 +1,8 @@
 """Files of a training run besides its tables: resumable checkpoints and one model file per agent.
 
 - `checkpoint.pt` (in a run's out_dir, every `checkpoint_every` steps, removed when the run
-  completes): the whole `Trainer` state, so `train(..., resume=True)` continues exactly.
+  completes): the whole `Trainer` state, so `train(..., resume=True)` continues exactly. Like the
+  model files it holds only tensors and plain containers and is read weights-only.
 - `<agent>.pt` (`save_models`, `train --save-model DIR`): one agent's Q-network as it was when it
   finished its episodes, with its config and spec; `load_model` reads it back weights-only (plain
   tensors and containers, nothing that runs code).
@@ -15,6 +16,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from .config import Config
@@ -25,13 +27,15 @@ __all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "save_checkpoint", "load_checkpo
            "saved_config", "check_writable"]
 
 MODEL_FORMAT = "msr_tutorial.model/1"
-CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/2"
-"""Version 2: the trainer holds the MSR state and a Gymnasium vector env (version 1, unmarked, did not)."""
+CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/3"
+"""Version 3: plain tensors and containers only (read weights-only); 2 pickled the trainer's objects."""
 
-_TRAINER_STATE = ("specs", "n_agents", "env", "obs_dim", "n_actions", "msr", "buffer", "rand", "obs", "global_step",
-                  "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss", "successes", "rows",
-                  "eval_rows", "final_params")
-"""Everything a Trainer holds besides its config and networks: what a checkpoint must restore."""
+_ARRAYS = ("obs", "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss")
+"""The Trainer's numpy arrays a checkpoint keeps (as tensors)."""
+_PLAIN = ("global_step", "successes", "rows", "eval_rows", "final_params")
+"""The Trainer's plain values a checkpoint keeps (ints, lists, dicts of numbers and strings, tensors)."""
+_BUFFER = ("obs", "next_obs", "action", "raw_reward", "reward", "terminated")
+"""The replay buffer's arrays (its write position and size go beside them)."""
 
 
 def _torch_bytes(obj) -> bytes:
@@ -40,11 +44,23 @@ def _torch_bytes(obj) -> bytes:
     return buf.getvalue()
 
 
+def _tensor(a) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(a))
+
+
 def save_checkpoint(trainer, path: Path) -> None:
-    """Write the trainer's whole state to `path` (atomically)."""
-    state = {"format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(trainer.config),
-             "trainer": {k: getattr(trainer, k) for k in _TRAINER_STATE},
-             "dqn": trainer.dqn.state_dict()}
+    """Write the trainer's whole state to `path` (atomically) as tensors and plain containers: the
+    config rebuilds everything else (networks, env, random numbers), the rest is restored."""
+    env = trainer.env.get_state()
+    buffer = trainer.buffer
+    state = {
+        "format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(trainer.config),
+        "trainer": {**{k: _tensor(getattr(trainer, k)) for k in _ARRAYS}, **{k: getattr(trainer, k) for k in _PLAIN}},
+        "msr_r_prev": _tensor(trainer.msr.r_prev),
+        "buffer": {**{k: _tensor(getattr(buffer, k)) for k in _BUFFER}, "pos": buffer.pos, "size": buffer.size},
+        "env": {"arrays": {k: _tensor(v) for k, v in env["arrays"].items()}, "rngs": env["rngs"]},
+        "dqn": trainer.dqn.state_dict(),
+    }
     atomic_write_bytes(path, _torch_bytes(state))
 
 
@@ -66,8 +82,8 @@ def load_checkpoint(path: Path, config: Config):
     from .train import Trainer
 
     try:
-        state = torch.load(path, weights_only=False)
-    except Exception as e:  # damaged or not a checkpoint at all
+        state = torch.load(path, weights_only=True)
+    except Exception as e:  # damaged, not a checkpoint, or one that holds objects (an older version)
         raise ValueError(f"the checkpoint {path} cannot be read ({str(e).splitlines()[0]}); delete it to "
                          f"start the run afresh") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
@@ -76,10 +92,17 @@ def load_checkpoint(path: Path, config: Config):
     if saved_config(state["config"], path) != saved_config(dataclasses.asdict(config), path):
         raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
                          f"arguments, or start afresh in another out_dir")
-    trainer = Trainer.__new__(Trainer)
-    trainer.__dict__.update(state["trainer"])
-    trainer.config = config
-    trainer.dqn = DQN.from_config(config, [s["seed"] for s in trainer.specs], trainer.obs_dim, trainer.n_actions)
+    trainer = Trainer(config)
+    for k in _ARRAYS:
+        setattr(trainer, k, state["trainer"][k].numpy())
+    for k in _PLAIN:
+        setattr(trainer, k, state["trainer"][k])
+    trainer.msr.r_prev = state["msr_r_prev"].numpy()
+    for k in _BUFFER:
+        getattr(trainer.buffer, k)[...] = state["buffer"][k].numpy()
+    trainer.buffer.pos, trainer.buffer.size = state["buffer"]["pos"], state["buffer"]["size"]
+    trainer.env.set_state({"arrays": {k: v.numpy() for k, v in state["env"]["arrays"].items()},
+                           "rngs": state["env"]["rngs"]})
     trainer.dqn.load_state_dict(state["dqn"])
     return trainer
 

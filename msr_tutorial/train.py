@@ -121,7 +121,7 @@ class Trainer:
                 continue
             self.episode_count[i] += 1
             if self.episode_count[i] == self.config.episodes:
-                self.final_params[i] = self.dqn.q_network.agent_params(i)
+                self.final_params[int(i)] = self.dqn.q_network.agent_params(i)
             history = self.successes[i]
             history.append(bool(success[i]))
             spec, updates = self.specs[i], self.ep_updates[i]

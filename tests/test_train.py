@@ -257,3 +257,44 @@ def test_greedy_evaluation_on_the_uav_task_and_lunar_lander(env, every):
     evals = trainer.evals()
     assert len(evals) >= 2 and set(evals["agent"]) <= {"dqn_msr2_s0", "dqn_msr2_s1", "dqn_msr5_s0", "dqn_msr5_s1"}
     assert evals["mean_steps"].gt(0).all() and evals["success_rate"].isin([0.0, 0.5, 1.0]).all()
+
+
+def test_uav_run_resumes_to_the_same_table(tmp_path):
+    """The UAV env's state (positions, headings, targets, radar, generators) survives a checkpoint."""
+    config = Config.for_env("uav", seeds=(0, 1), msr=True, baseline=True, episodes=40, learning_starts=100,
+                            eps_decay_steps=1000, hidden=(16,), buffer_size=2000, checkpoint_every=150)
+    full = train(config, progress=False)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > full["global_step"].max() // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
+
+
+class _Payload:
+    def __reduce__(self):
+        import os
+        return os.system, (f"touch {_Payload.marker}",)
+
+
+def test_a_crafted_checkpoint_runs_no_code(tmp_path):
+    """Checkpoints are read weights-only: a pickle that would run a command is refused, unrun."""
+    import torch
+    config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
+
+    def interrupt(trainer, rows):
+        if trainer.global_step > 300:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    _Payload.marker = tmp_path / "ran"
+    state["evil"] = _Payload()
+    torch.save(state, tmp_path / "checkpoint.pt")
+    with pytest.raises(ValueError, match="cannot be read"):
+        train(config, tmp_path, resume=True, progress=False)
+    assert not (tmp_path / "ran").exists()

@@ -4,6 +4,8 @@ add their state, `_start(i, rng)` (draw env i's start) and `step`."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -35,6 +37,22 @@ class BatchedEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+
+    _STATE: tuple[str, ...] = ("_elapsed",)
+    """The arrays that hold the envs' dynamic state (subclasses add theirs): with the generators,
+    everything `get_state` saves."""
+
+    def get_state(self) -> dict:
+        """The envs' dynamic state as plain data: {"arrays": {name: ndarray copy}, "rngs": [each
+        generator's state as JSON, or None]} (no pickled objects: a checkpoint stays weights-only)."""
+        return {"arrays": {k: getattr(self, k).copy() for k in self._STATE},
+                "rngs": [None if r is None else json.dumps(r.bit_generator.state) for r in self._rngs]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore what `get_state` returned (for envs made with the same arguments)."""
+        for k in self._STATE:
+            getattr(self, k)[...] = state["arrays"][k]
+        self._rngs = [None if r is None else _generator(json.loads(r)) for r in state["rngs"]]
 
     def _start(self, i: int, rng: np.random.Generator) -> None:
         """Draw env i's start state from `rng` (the same draws as the env's own `reset`)."""
@@ -96,3 +114,10 @@ class BatchedEnv(VectorEnv):
     def _info(self, success: np.ndarray) -> dict:
         """Step info in Gymnasium's vector form: `success` [n] bool and its mask `_success` (all True)."""
         return {"success": success, "_success": np.ones(self.num_envs, dtype=bool)}
+
+
+def _generator(state: dict) -> np.random.Generator:
+    """A generator in the saved `bit_generator.state` (Gymnasium's seeding makes PCG64 ones)."""
+    bit_generator = getattr(np.random, state["bit_generator"])()
+    bit_generator.state = state
+    return np.random.Generator(bit_generator)

@@ -251,8 +251,10 @@ class BatchedGridMaze(BatchedEnv):
     maze kwargs of `GridMaze` (its Arguments, `render_mode` aside).
 
     Env i agrees step for step with a `GridMaze` reset with seed s_i (see `BatchedEnv`); no
-    autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
+    autoreset; its state (`get_state`) is plain arrays, so a trainer can checkpoint it.
     """
+
+    _STATE = ("_elapsed", "_pos")
 
     def __init__(self, num_envs: int, **maze_kwargs):
         super().__init__(num_envs, spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32), n_actions=4)

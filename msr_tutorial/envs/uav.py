@@ -366,8 +366,10 @@ class BatchedUAVSearch(BatchedEnv):
     `UAVSpec` kwargs of `UAVSearch` (its Arguments, `render_mode` aside).
 
     Env i agrees step for step with a `UAVSearch` reset with seed s_i (see `BatchedEnv`); no
-    autoreset; picklable (plain numpy state), so a trainer can checkpoint it.
+    autoreset; its state (`get_state`) is plain arrays, so a trainer can checkpoint it.
     """
+
+    _STATE = ("_elapsed", "_pos", "_heading", "_target", "_beams")
 
     def __init__(self, num_envs: int, **uav_kwargs):
         uav = UAVSpec(**uav_kwargs)
