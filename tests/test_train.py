@@ -18,6 +18,16 @@ def assert_tables_equal(a, b):
         np.testing.assert_array_equal(np.asarray(a[col]), np.asarray(b[col]), err_msg=col)
 
 
+def interrupt_after(config, out_dir, step):
+    """Train `config` into `out_dir` and stop it (as Ctrl-C would) once past global step `step`."""
+    def interrupt(trainer, rows):
+        if trainer.global_step > step:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out_dir, callbacks=[interrupt], progress=False)
+
+
 @pytest.fixture(scope="module")
 def table():
     return train(Config(seeds=(0, 1), msr=True, baseline=True, **QUICK), progress=False)
@@ -72,12 +82,7 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     half = full["global_step"].max() // 2
     assert half > 100
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > half:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, half)
     assert (tmp_path / "checkpoint.pt").exists()
     partial = read_records(tmp_path / "records.csv")
     assert 0 < len(partial["agent"]) < len(full["agent"])
@@ -156,12 +161,7 @@ def test_resume_from_a_checkpoint_saved_before_a_field_existed(tmp_path):
     config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
     full = train(config, progress=False)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > full["global_step"].max() // 2:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, full["global_step"].max() // 2)
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     del state["config"]["terminal_scale"]  # as written by an older version
     torch.save(state, tmp_path / "checkpoint.pt")
@@ -175,12 +175,7 @@ def test_autograd_run_resumes_to_the_same_table(tmp_path):
     config = Config(seeds=(0,), msr=True, checkpoint_every=100, update="autograd", max_grad_norm=1.0, **QUICK)
     full = train(config, progress=False)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > full["global_step"].max() // 2:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, full["global_step"].max() // 2)
     assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
 
 
@@ -188,12 +183,7 @@ def test_checkpoint_of_another_version_or_damaged_is_a_clear_error(tmp_path):
     import torch
     config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > 300:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, 300)
     ckpt = tmp_path / "checkpoint.pt"
     state = torch.load(ckpt, weights_only=False)
     del state["format"]  # as the unmarked checkpoints of commit 0fb18bd
@@ -233,12 +223,7 @@ def test_greedy_evaluation_is_resumed_and_counts_timeouts(tmp_path):
                     env_kwargs={"max_steps": 1}, **{**QUICK, "episodes": 300})  # one step an episode
     full = train(config, tmp_path / "full", progress=False)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > full["global_step"].max() // 2:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path / "cut", callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path / "cut", full["global_step"].max() // 2)
     train(config, tmp_path / "cut", resume=True, progress=False)
     from msr_tutorial.evaluate import read_evals
 
@@ -265,12 +250,7 @@ def test_uav_run_resumes_to_the_same_table(tmp_path):
                             eps_decay_steps=1000, hidden=(16,), buffer_size=2000, checkpoint_every=150)
     full = train(config, progress=False)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > full["global_step"].max() // 2:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, full["global_step"].max() // 2)
     assert_tables_equal(train(config, tmp_path, resume=True, progress=False), full)
 
 
@@ -285,12 +265,7 @@ def test_a_crafted_checkpoint_runs_no_code(tmp_path):
     import torch
     config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
 
-    def interrupt(trainer, rows):
-        if trainer.global_step > 300:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path, callbacks=[interrupt], progress=False)
+    interrupt_after(config, tmp_path, 300)
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
     _Payload.marker = tmp_path / "ran"
     state["evil"] = _Payload()
