@@ -22,26 +22,34 @@ import torch
 __all__ = ["QNetwork", "mlp_forward"]
 
 
-def mlp_forward(weights, biases, obs: torch.Tensor, dueling: bool, activations: list | None = None):
-    """Q(s, ·) of a batched MLP: [Linear, ReLU] × hidden, Linear (+ dueling combination).
+def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | None = None,
+                activations: list | None = None):
+    """Q(s, ·) of a batched MLP: [Linear, ReLU] × hidden, Linear; with `head_mask`, a dueling head.
 
     weights[l] [n_agents, in, out], biases[l] [n_agents, 1, out], obs [n_agents, batch, obs_dim]
     → Q [n_agents, batch, n_actions]. Appends each layer's input to `activations` if given.
-    Dueling (eq. 6): the last layer outputs [V, A_1..A_k], combined with the mean-advantage
-    subtraction of Wang et al. (2016), Q = V + A − mean_a A, which makes V and A identifiable
-    (the paper's eq. 6 writes the plain sum). One layer computes V and A together: a separate
-    width-1 matmul would round differently with the batch size, and an agent's run should not
-    depend on the batch it trains in.
+
+    Dueling (eq. 6, Wang et al. 2016): after the shared trunk, two streams with a hidden layer
+    each, V(s) from one and A(s, ·) from the other, combined as Q = V + A − mean_a A (the mean
+    subtraction makes V and A identifiable; the paper's eq. 6 writes the plain sum). The streams'
+    hidden layers are computed as one layer [trunk, 2·trunk] (its output is [h_V, h_A]) and their
+    output layers as one block-diagonal layer [2·trunk, 1 + n_actions]: V reads only h_V, A only
+    h_A. `head_mask` (1 on the two blocks, 0 elsewhere) is multiplied into that last weight, so
+    its off-block entries stay 0 and get no gradient. One matmul per layer instead of two also
+    keeps a width-1 V layer from rounding differently with the batch size: an agent's run must
+    not depend on the batch it trains in.
     """
     h = obs
     last = len(weights) - 1
     for layer, (w, b) in enumerate(zip(weights, biases)):
         if activations is not None:
             activations.append(h)
+        if layer == last and head_mask is not None:
+            w = w * head_mask
         h = torch.baddbmm(b, h, w)
         if layer < last:
             h = torch.relu(h)
-    if not dueling:
+    if head_mask is None:
         return h
     value, adv = h[..., :1], h[..., 1:]
     return value + adv - adv.mean(dim=-1, keepdim=True)
@@ -55,16 +63,21 @@ class QNetwork:
             rngs[i] alone, like `nn.Linear` (uniform ±1/sqrt(fan_in)), layer by layer.
         obs_dim, n_actions: input and output sizes.
         hidden: widths of the hidden layers.
-        dueling: use the dueling head.
+        dueling: use the dueling head: after the hidden layers (the trunk), a value stream and
+            an advantage stream with a hidden layer of the trunk's last width each (see
+            `mlp_forward`).
 
     Attributes: `flat` (all parameters, one 1-D tensor), `weights`/`biases` (views into it,
     [n_agents, in, out] / [n_agents, 1, out]), and `grad_flat` with `grad_weights`/`grad_biases`
-    of the same layout, filled by `backward`.
+    of the same layout, filled by `backward`; `head_mask` [1, 2·width, 1 + n_actions] (dueling)
+    or None.
     """
 
     def __init__(self, rngs, obs_dim: int, n_actions: int, hidden=(64, 64), dueling: bool = False):
         self.n_agents, self.dueling = len(rngs), dueling
-        self.sizes = [obs_dim, *hidden, n_actions + int(dueling)]
+        width = hidden[-1] if hidden else obs_dim
+        heads = [2 * width, 1 + n_actions] if dueling else [n_actions]  # dueling: [h_V, h_A], [V, A]
+        self.sizes = [obs_dim, *hidden, *heads]
         self.shapes = [s for i, o in zip(self.sizes[:-1], self.sizes[1:]) for s in ((i, o), (1, o))]
         total = sum(self.n_agents * a * b for a, b in self.shapes)
         total += -total % 64  # padding: the fused optimizer kernel then takes no scalar tail
@@ -73,10 +86,18 @@ class QNetwork:
         params, grads = self.views(self.flat), self.views(self.grad_flat)
         self.weights, self.biases = params[0::2], params[1::2]
         self.grad_weights, self.grad_biases = grads[0::2], grads[1::2]
-        for w, b in zip(self.weights, self.biases):
-            bound = 1.0 / math.sqrt(w.shape[1])
+        self.head_mask = None
+        if dueling:
+            self.head_mask = torch.zeros(1, 2 * width, 1 + n_actions)
+            self.head_mask[:, :width, :1] = 1.0  # V ← h_V
+            self.head_mask[:, width:, 1:] = 1.0  # A ← h_A
+        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
+            fan_in = w.shape[1] // 2 if self.head_mask is not None and layer == len(self.weights) - 1 else w.shape[1]
+            bound = 1.0 / math.sqrt(fan_in)  # like nn.Linear; each dueling output reads one stream
             w.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, w.shape[1:]) for r in rngs])))
             b.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, b.shape[1:]) for r in rngs])))
+        if self.head_mask is not None:
+            self.weights[-1].mul_(self.head_mask)
         self._acts: list[torch.Tensor] = []
 
     def views(self, flat: torch.Tensor) -> list[torch.Tensor]:
@@ -91,17 +112,17 @@ class QNetwork:
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """Q-values, no gradient bookkeeping: obs [n, batch, obs_dim] → [n, batch, n_actions]."""
-        return mlp_forward(self.weights, self.biases, obs, self.dueling)
+        return mlp_forward(self.weights, self.biases, obs, self.head_mask)
 
     def forward_with(self, flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Q-values computed from the weights `flat` (e.g. a Parameter that autograd tracks)."""
         params = self.views(flat)
-        return mlp_forward(params[0::2], params[1::2], obs, self.dueling)
+        return mlp_forward(params[0::2], params[1::2], obs, self.head_mask)
 
     def forward_train(self, obs: torch.Tensor) -> torch.Tensor:
         """Like `__call__`, keeping each layer's input for the next `backward`."""
         self._acts = []
-        return mlp_forward(self.weights, self.biases, obs, self.dueling, self._acts)
+        return mlp_forward(self.weights, self.biases, obs, self.head_mask, self._acts)
 
     def backward(self, grad_q: torch.Tensor) -> None:
         """Write dL/dθ into `grad_flat`, given dL/dQ [n, batch, n_actions] of the last `forward_train`."""
@@ -111,6 +132,8 @@ class QNetwork:
         for layer in range(len(self.weights) - 1, -1, -1):
             h = self._acts[layer]
             torch.bmm(h.transpose(1, 2), g, out=self.grad_weights[layer])  # dW = hᵀ g
+            if self.head_mask is not None and layer == len(self.weights) - 1:
+                self.grad_weights[layer].mul_(self.head_mask)  # the dueling head's blocks only
             torch.sum(g, dim=1, keepdim=True, out=self.grad_biases[layer])  # db = Σ_batch g
             if layer:  # through the ReLU: zero where its output h was 0 (autograd's own op)
                 g = torch.ops.aten.threshold_backward(torch.bmm(g, self.weights[layer].transpose(1, 2)), h, 0)

@@ -99,15 +99,37 @@ def test_dueling_head_subtracts_mean_advantage():
     net = QNetwork([np.random.default_rng(0)], 2, 4, hidden=(8,), dueling=True)
     obs = torch.randn(1, 5, 2)
     hidden = torch.relu(torch.baddbmm(net.biases[0], obs, net.weights[0]))
-    value = torch.baddbmm(net.biases[1], hidden, net.weights[1])[..., :1]
+    streams = torch.relu(torch.baddbmm(net.biases[1], hidden, net.weights[1]))
+    value = torch.baddbmm(net.biases[2], streams, net.weights[2])[..., :1]
     assert net(obs).shape == (1, 5, 4)
     assert torch.allclose(net(obs).mean(-1, keepdim=True), value, atol=1e-6)
+
+
+def test_dueling_streams_are_separate():
+    """Two streams with a hidden layer each (Wang et al. 2016): V reads only its own hidden units,
+    A only its own, and that stays so after training (the head's other blocks stay exactly 0)."""
+    dqn = DQN("dueling", [0, 1], 2, 4, hidden=(16, 8), lr=1e-2)
+    net = dqn.q_network
+    assert [tuple(w.shape[1:]) for w in net.weights] == [(2, 16), (16, 8), (8, 16), (16, 5)]
+    for _ in range(3):
+        dqn.update(Batch(*batch(2)))
+    head = net.weights[-1]
+    assert torch.all(head[:, 8:, 0] == 0) and torch.all(head[:, :8, 1:] == 0)
+    assert torch.all(head[:, :8, 0] != 0) and torch.all(head[:, 8:, 1:] != 0)
+    # V (through h_V only) changes when an A-stream hidden unit is switched off? It must not.
+    obs = torch.randn(2, 5, 2)
+    h = torch.relu(torch.baddbmm(net.biases[1], torch.relu(torch.baddbmm(net.biases[0], obs, net.weights[0])),
+                                 net.weights[1]))
+    v = torch.baddbmm(net.biases[2], h, net.weights[2])[..., 0]
+    h_cut = h.clone()
+    h_cut[..., 8:] = 0
+    assert torch.equal(torch.baddbmm(net.biases[2], h_cut, net.weights[2])[..., 0], v)
 
 
 def autograd_loss_grad(net, obs, action, y, loss):
     """Reference gradient of Σ_agents mean_batch loss(Q(s, a) − y), by autograd through mlp_forward."""
     leaves = [p.detach().clone().requires_grad_() for pair in zip(net.weights, net.biases) for p in pair]
-    q = mlp_forward(leaves[0::2], leaves[1::2], obs, net.dueling).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+    q = mlp_forward(leaves[0::2], leaves[1::2], obs, net.head_mask).gather(-1, action.unsqueeze(-1)).squeeze(-1)
     fn = torch.nn.functional.mse_loss if loss == "mse" else torch.nn.functional.smooth_l1_loss
     fn(q, y, reduction="none").mean(dim=1).sum().backward()
     return torch.cat([p.grad.flatten() for p in leaves])

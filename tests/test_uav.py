@@ -157,6 +157,24 @@ def test_reaching_the_target_gives_target_reward_and_success():
     np.testing.assert_allclose(obs[9:11], [0.035, 0.0], atol=1e-6)
 
 
+def test_detected_target_pays_through_eq14_d_d_term():
+    """Eq. 14's d_d covers the target too: a detected target close by pays (μ3 < 0 times a
+    negative proximity), one behind the UAV (outside the radar arc) or out of range does not."""
+    env = UAVSearch(obstacles=EMPTY)
+    env.reset(seed=0, options={"position": (5.0, 5.0), "heading": 0.0, "target": (7.0, 5.0)})
+    _, reward, _, _, info = env.step(KEEP)  # 1.75 ahead after the move; walls ≥ 4.75 away
+    assert info["detected"]
+    np.testing.assert_allclose(reward, 0.25 + 0.05 * (1 - 1.75 / 3))
+    env.reset(seed=0, options={"position": (5.0, 5.0), "heading": math.pi, "target": (7.0, 5.0)})
+    _, reward, _, _, info = env.step(KEEP)  # flying away: 2.25 behind, outside the 180° arc
+    assert not info["detected"]
+    np.testing.assert_allclose(reward, -0.25 - 0.05)
+    env.reset(seed=0, options={"position": (3.0, 5.0), "heading": 0.0, "target": (7.0, 5.0)})
+    _, reward, _, _, info = env.step(KEEP)  # 3.75 ahead: out of range
+    assert not info["detected"]
+    np.testing.assert_allclose(reward, 0.25)
+
+
 def test_truncation_at_max_steps():
     env = UAVSearch(obstacles=EMPTY, max_steps=5)
     env.reset(seed=0, options={"position": (5.0, 5.0), "heading": 0.0, "target": (9.0, 9.0)})

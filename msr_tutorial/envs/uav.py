@@ -19,8 +19,8 @@ from gymnasium import spaces
 from .. import checks
 from .batched import BatchedEnv
 
-__all__ = ["DEFAULT_OBSTACLES", "UAVSpec", "radar", "uav_step", "observe", "draw_episode", "UAVSearch",
-           "BatchedUAVSearch"]
+__all__ = ["DEFAULT_OBSTACLES", "UAVSpec", "radar", "target_detected", "uav_step", "observe", "draw_episode",
+           "UAVSearch", "BatchedUAVSearch"]
 
 DEFAULT_OBSTACLES: tuple[tuple[float, float, float], ...] = (
     (2.0, 7.5, 0.9), (5.0, 8.0, 0.7), (8.0, 7.0, 1.1), (3.5, 4.5, 1.2),
@@ -137,6 +137,15 @@ def radar(uav: UAVSpec, pos: np.ndarray, heading: np.ndarray) -> np.ndarray:
     return np.minimum(np.minimum(t, wall), uav.radar_range) / uav.radar_range
 
 
+def target_detected(uav: UAVSpec, pos: np.ndarray, heading: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """[n] bool: the radar sees the target, i.e. it is within `radar_range` and inside the radar's
+    arc (±radar_arc/2 about the heading). Obstacles do not hide it (the radar reads the target's
+    echo apart from the obstacles')."""
+    dx, dy = (target - pos).T
+    bearing = np.abs(_wrap(np.arctan2(dy, dx) - heading))
+    return (np.hypot(dx, dy) <= uav.radar_range) & (bearing <= math.radians(uav.radar_arc) / 2 + 1e-12)
+
+
 def _collided(uav: UAVSpec, pos: np.ndarray) -> np.ndarray:
     """[n] bool: `pos` [n, 2] is outside the arena or strictly inside an obstacle circle."""
     dx, dy = pos[:, 0, None] - uav.obstacles[:, 0], pos[:, 1, None] - uav.obstacles[:, 1]  # [n, k]
@@ -151,8 +160,11 @@ def uav_step(uav: UAVSpec, pos: np.ndarray, heading: np.ndarray, target: np.ndar
     success [n]). Turn by ±`turn`, then fly `speed` along the new heading. Ending strictly inside a
     circle or outside the arena: `reward_collision`; else within `capture_radius` of the target:
     `reward_target`; else mu1·d + mu2·ψ + mu3·d_d with d = old − new target distance, ψ = |angle
-    between the velocity and the direction to the target| in [0, π], d_d = 1 − min(beams). A UAV
-    already crashed or on the target stays put with reward 0 and terminated True (absorbing).
+    between the velocity and the direction to the target| in [0, π], and d_d = (1 − min(beams)) −
+    p_target, where p_target = 1 − (target distance)/radar_range if the radar detects the target
+    (`target_detected`, at the new pose) and 0 otherwise. With mu3 < 0 a near obstacle or wall
+    costs and a near detected target pays. A UAV already crashed or on the target stays put with
+    reward 0 and terminated True (absorbing).
     """
     to_target = target - pos
     dist0 = np.hypot(to_target[:, 0], to_target[:, 1])
@@ -163,7 +175,9 @@ def uav_step(uav: UAVSpec, pos: np.ndarray, heading: np.ndarray, target: np.ndar
     dist1 = np.hypot(target[:, 0] - new_pos[:, 0], target[:, 1] - new_pos[:, 1])
     beams = radar(uav, new_pos, new_heading)
     psi = np.abs(_wrap(new_heading - np.arctan2(to_target[:, 1], to_target[:, 0])))
-    shaping = uav.mu1 * (dist0 - dist1) + uav.mu2 * psi + uav.mu3 * (1.0 - beams.min(-1))
+    near_target = np.where(target_detected(uav, new_pos, new_heading, target), 1.0 - dist1 / uav.radar_range, 0.0)
+    d_d = (1.0 - beams.min(-1)) - near_target  # obstacle (or wall) proximity − detected-target proximity
+    shaping = uav.mu1 * (dist0 - dist1) + uav.mu2 * psi + uav.mu3 * d_d
     hit = _collided(uav, new_pos) & ~done
     success = (dist1 <= uav.capture_radius) & ~hit & ~done
     reward = np.where(hit, uav.reward_collision, np.where(success, uav.reward_target, shaping))
@@ -221,20 +235,29 @@ class UAVSearch(gym.Env):
       clipped to [−1, 1];
     - `[n_beams+2:n_beams+4]` (cos, sin) of the heading (angle from +x, counterclockwise).
 
+    The heading is kept although the paper names only the radar and the relative target position:
+    the observation holds no absolute position, and the obstacle layout is fixed in the world
+    frame, so the world heading (with the beams) is what tells the agent which way the known
+    obstacles and walls lie; it is part of the UAV's own state (its compass), not of the target's.
+
     ## Rewards
     Eq. 14: `reward_target` (r_a = +10) on ending a step within `capture_radius` of the target;
     `reward_collision` (r_b = −10) on ending a step strictly inside an obstacle or outside the arena
     (collision is checked first); otherwise mu1·d + mu2·ψ + mu3·d_d with
     d = decrease of the target distance this step (in [−speed, speed]), ψ = |angle between the
-    velocity and the direction to the target| in [0, π], d_d = 1 − (smallest radar reading), which
-    is 0 when nothing is within range and grows to 1 at contact. Defaults mu1 = 1, mu2 = −0.05/π,
-    mu3 = −0.05, so |step reward| ≤ mu1·speed + 0.05 + 0.05 = 0.35, almost never exactly 0, and the
-    terminal ±10 is a saltation of ~30× against it. Why reaching the target is optimal
-    (undiscounted): the d-terms telescope to (initial − final distance) ≤ size·√2, the ψ- and
-    d_d-terms are ≤ 0, so an episode that never arrives earns at most its initial distance and
-    loitering only costs; arriving after T steps earns at least
-    (initial distance − capture_radius − speed) − 0.1·T + 10, better for any T < 92 steps (a
-    straight flight across the arena takes ≤ 57).
+    velocity and the direction to the target| in [0, π], and d_d the paper's "distance between the
+    target (or obstacle) and the UAV when the target (or obstacle) is detected", as proximities in
+    [0, 1]: d_d = (1 − smallest radar reading) − p_target, where p_target = 1 − (target distance) /
+    radar_range while the radar detects the target (within range and arc) and 0 otherwise. One
+    coefficient, opposite signs: with mu3 = −0.05 an obstacle or wall close ahead costs up to 0.05
+    a step and a detected target close by pays up to 0.05·(1 − capture_radius/radar_range) ≈ 0.042.
+    Defaults mu1 = 1, mu2 = −0.05/π, mu3 = −0.05, so |step reward| ≤ mu1·speed + 0.05 + 0.05 = 0.35,
+    almost never exactly 0, and the terminal ±10 is a saltation of ~30× against it.
+    Why arriving is what pays: the d-terms telescope to (initial − final distance) ≤ size·√2 and
+    the ψ-term is ≤ 0; the target term alone could reward staying near the target, but it pays at
+    most 0.042 a step: under the trainer's γ = 0.9 loitering there forever is worth at most
+    Σ γᵗ·0.042 ≈ 0.42 from it, arriving T steps later 10·γᵀ (> 0.42 for any T < 30; from
+    detection, ≤ 3 away, a straight flight takes ≤ 10 steps).
 
     ## Starting State
     Drawn with `self.np_random` (`draw_episode`): start and target uniform over the points at least
@@ -244,8 +267,8 @@ class UAVSearch(gym.Env):
 
     ## Episode End
     Terminated on reaching the target (`info["success"]` True) or colliding; truncated after
-    `max_steps` steps otherwise. `info` holds `"success"` (bool) and `"detected"` (the target is
-    within `radar_range`).
+    `max_steps` steps otherwise. `info` holds `"success"` (bool) and `"detected"` (the radar sees
+    the target: within `radar_range` and the radar's arc, `target_detected`).
 
     ## Arguments
     The fields of `UAVSpec`, each validated (a bad value raises `ValueError` naming it):
@@ -290,7 +313,7 @@ class UAVSearch(gym.Env):
                        self._beams[None])[0]
 
     def _info(self, success: bool) -> dict:
-        detected = bool(np.hypot(*(self._target - self._pos)) <= self.uav.radar_range)
+        detected = bool(target_detected(self.uav, self._pos[None], np.array([self._heading]), self._target[None])[0])
         return {"success": success, "detected": detected}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
