@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  "terminal-scaling ablation) or lunar (Fig. 8-9: DQN ± MSR η=5, 5 seeds; η sweep)")
     st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
     st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
+    st.add_argument("--schedule", default=None,
+                    help="uav: the ε schedule, short (ε over 30000 steps, the default) or long (the paper's "
+                         "E_c range for plain DQN); results go to OUT/<schedule>/<part>/")
     st.add_argument("--eval-episodes", type=int, default=100,
                     help="greedy (ε = 0) evaluation episodes per trained agent, written to "
                          "OUT/<part>/greedy_eval.csv.gz (default: 100; 0: none)")
@@ -192,7 +195,10 @@ def main(argv=None) -> int:
             parts = args["parts"].split(",") if args["parts"] else None
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
                                command="python -m msr_tutorial " + shlex.join(argv),
-                               eval_episodes=args["eval_episodes"])
+                               eval_episodes=args["eval_episodes"], schedule=args["schedule"])
+            from .study import SCHEDULES
+            if args["name"] in SCHEDULES:
+                out = f"{out}/{args['schedule'] or next(iter(SCHEDULES[args['name']]))}"
             for part, table in tables.items():
                 print(f"{part}: {len(table['agent'])} rows for {len(set(table['agent']))} agents in {out}/{part}/")
             return 0

@@ -46,9 +46,11 @@ TRAINING_EVAL_SEED = 2_000_000
 """First env seed of the evaluations during training (another block: the final ones stay unseen)."""
 
 
-def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.DataFrame:
+def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED, epsilon: float = 0.0) -> pd.DataFrame:
     """Run each saved model's greedy policy for `episodes` episodes; returns the evaluation table
-    (`EVAL_COLUMNS`, one row per model and episode, in the order of `paths`).
+    (`EVAL_COLUMNS`, one row per model and episode, in the order of `paths`). With `epsilon` > 0
+    the policy is ε-greedy instead (`epsilon_greedy`): what a trained agent achieves while it
+    still explores at that rate, e.g. at the ε a training schedule holds at a given episode.
 
     All models must come from the same env. The episodes of one model run side by side in
     `episodes` envs (`rollouts.rollout`, env k reset with seed `seed + k`), each until it ends;
@@ -59,6 +61,7 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.Dat
 
     episodes = checks.count(episodes, "episodes")
     seed = checks.seed(seed)
+    epsilon = checks.real(epsilon, "epsilon", 0, 1)
     paths = [Path(p) for p in paths]
     if not paths:
         raise ValueError("paths must name at least one model file (train --save-model makes them)")
@@ -70,7 +73,7 @@ def evaluate_models(paths, episodes: int = 100, seed: int = EVAL_SEED) -> pd.Dat
             raise ValueError(f"all models must come from one env: {path} is {config.env!r}, not {env_name!r}")
         env_name = config.env
         env_seeds = range(seed, seed + episodes)
-        runs = rollout(config.env, epsilon_greedy(dqn, 0.0, env_seeds), env_seeds, config.env_kwargs)
+        runs = rollout(config.env, epsilon_greedy(dqn, epsilon, env_seeds), env_seeds, config.env_kwargs)
         ret = np.array([e.raw_return for e in runs])
         success = np.array([e.success for e in runs])
         if config.env in SOLVED:  # an env without its own success flag: solved episodes succeed

@@ -1,10 +1,20 @@
 """Multi-batch studies: the paper's experiments as named lists of training runs.
 
-`python -m msr_tutorial study uav` runs Table 1's settings (DQN, Double DQN, Dueling DQN, each
-without and with MSR at η = 2, 10 seeds, 5000 episodes): one batch per algorithm, since the
-algorithm is one per batch. Each part is its own resumable run in OUT/<part>/ (records,
-config with the exact command, checkpoints); a finished part is not retrained, so the study
-can be run part by part (`--parts dqn`) and resumed after an interrupt.
+`python -m msr_tutorial study uav --schedule short|long` runs Table 1's settings (DQN, Double
+DQN, Dueling DQN, each without and with MSR at η = 2, 10 seeds, 5000 episodes) under one of two
+ε schedules (`UAV_SCHEDULES`): one batch per algorithm, since the algorithm is one per batch.
+Each part is its own resumable run in OUT/<schedule>/<part>/ (records, evaluations, config with
+the exact command, checkpoints, models); a finished part is not retrained, so the study can be
+run part by part (`--parts dqn`), side by side, and resumed after an interrupt.
+
+Why two schedules: the paper's E_c is the first episode at which the training hit rate (ε-greedy,
+last 100 episodes) reaches 0.8, so E_c cannot come before ε is low enough for an ε-greedy agent
+to hit 80 %. Under `short` (ε over 30 000 steps, the preset) ε reaches its floor near episode 1200
+and E_c follows it closely: the schedule, not learning, sets E_c. Under `long`, ε decays over
+`UAV_SCHEDULES["long"]` steps, chosen on plain DQN alone (`data/uav_calibration/`) so that its
+training E_c lands in the paper's range (≈ 3000–4500 episodes). Every UAV part also evaluates
+every agent greedily (ε = 0) every `UAV_EVAL_EVERY` global steps on `UAV_EVAL_EPISODES` held-out
+episodes (evals.csv.gz): a measure of learning speed that ε does not cap.
 
 The UAV study also holds the ablation parts `dqn_terminal`, `double_terminal` and
 `dueling_terminal`: the same seeds without MSR, but with the stored reward of every terminating
@@ -21,6 +31,7 @@ parts can run side by side (`--parts dqn`, `--parts eta_sweep`), about 45 minute
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +41,18 @@ from .config import Config
 from .dqn import ALGOS
 from .train import train
 
-__all__ = ["STUDIES", "UAV_TERMINAL_GAIN", "terminal_gain", "study_parts", "run_study"]
+__all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "terminal_gain", "study_parts",
+           "run_study"]
+
+UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
+"""ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
+the `uav` preset's (fixed on plain DQN, 10 seeds × 1500 episodes: training E_c 1200–1300).
+`long` was chosen on plain DQN alone (10 seeds × 5000 episodes, `data/uav_calibration/`), by a
+rule set before looking: the shortest candidate whose median training E_c lies in the paper's
+≈ 3000–4500 episodes (leaving MSR room to be slower within 5000). 60 000 steps gave a median of
+2682 (2615–2864), 90 000 gave 4190 (3982–4300; the paper's DQN: 4085). Frozen before any MSR run."""
+UAV_EVAL_EVERY, UAV_EVAL_EPISODES = 2500, 50
+"""The UAV study's greedy evaluation during training: every 2500 global steps, 50 held-out episodes."""
 
 UAV_TERMINAL_GAIN = 1.55
 """MSR's (η = 2) typical factor r*/r on the UAV's terminal rewards: the median of
@@ -65,11 +87,13 @@ def terminal_gain(env: str = "uav", eta: float = 2.0, num_envs: int = 64, steps:
 
 
 def _uav(algo: str) -> Config:
-    return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), msr=True, eta=(2.0,), baseline=True)
+    return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), msr=True, eta=(2.0,), baseline=True,
+                          eval_every=UAV_EVAL_EVERY, eval_episodes=UAV_EVAL_EPISODES)
 
 
 def _uav_terminal(algo: str) -> Config:
-    return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), terminal_scale=UAV_TERMINAL_GAIN)
+    return Config.for_env("uav", algo=algo, seeds=tuple(range(10)), terminal_scale=UAV_TERMINAL_GAIN,
+                          eval_every=UAV_EVAL_EVERY, eval_episodes=UAV_EVAL_EPISODES)
 
 
 def _lunar_dqn() -> Config:
@@ -87,23 +111,36 @@ STUDIES = {
 }
 """{study: {part: () -> Config}}."""
 
+SCHEDULES = {"uav": {name: {"eps_decay_steps": steps} for name, steps in UAV_SCHEDULES.items()}}
+"""{study: {schedule: Config overrides}}: a study listed here runs under one named schedule
+(the first is the default), into OUT/<schedule>/<part>/."""
 
-def study_parts(name: str) -> dict:
+
+def study_parts(name: str, schedule: str | None = None) -> dict:
+    """{part: Config} of study `name` (under `schedule`, for a study with schedules)."""
     if name not in STUDIES:
         raise ValueError(f"study must be one of {sorted(STUDIES)}, got {name!r}")
-    return {part: make() for part, make in STUDIES[name].items()}
+    schedules = SCHEDULES.get(name, {})
+    if schedule is not None and schedule not in schedules:
+        raise ValueError(f"schedule must be one of {list(schedules)} for study {name!r}, got {schedule!r}"
+                         if schedules else f"study {name!r} has no schedules: leave out schedule (--schedule)")
+    overrides = schedules[schedule or next(iter(schedules))] if schedules else {}
+    return {part: replace(make(), **overrides) for part, make in STUDIES[name].items()}
 
 
 def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None,
-              eval_episodes: int = 100):
-    """Run (or resume) the parts of a study into OUT/<part>/; returns {part: record table}.
+              eval_episodes: int = 100, schedule: str | None = None):
+    """Run (or resume) the parts of a study into OUT/<part>/ (OUT/<schedule>/<part>/ for a study
+    with schedules; `schedule` None: its first); returns {part: record table}.
 
     After training, each agent's final greedy policy is evaluated on `eval_episodes` fresh
     episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
     that file exists already with that many episodes; 0 skips the evaluation.
     """
     count(eval_episodes, "eval_episodes", 0)
-    all_parts = study_parts(name)
+    all_parts = study_parts(name, schedule)
+    if name in SCHEDULES:
+        out = Path(out) / (schedule or next(iter(SCHEDULES[name])))
     parts = list(all_parts) if not parts else list(parts)
     unknown = [p for p in parts if p not in all_parts]
     if unknown:

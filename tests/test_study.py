@@ -33,8 +33,32 @@ def test_uav_study_is_table_1_plus_the_terminal_ablation():
         assert config.seeds == tuple(range(10)) and config.msr and config.baseline and config.eta == (2.0,)
         paper = (config.batch_size, config.gamma, config.lr, config.buffer_size, config.eps_end)
         assert paper == (32, 0.9, 1e-4, 50_000, 0.05)
+        assert (config.eval_every, config.eval_episodes) == (2500, 50)
+        assert config.eps_decay_steps == study.UAV_SCHEDULES["short"] == 30_000  # the default schedule
+    long = study.study_parts("uav", "long")
+    assert sorted(long) == sorted(study.study_parts("uav"))
+    for part, config in long.items():  # the long schedule changes ε's decay and nothing else
+        assert vars(config) == {**vars(study.study_parts("uav", "short")[part]),
+                                "eps_decay_steps": study.UAV_SCHEDULES["long"]}
+    assert study.UAV_SCHEDULES["long"] > study.UAV_SCHEDULES["short"]
     with pytest.raises(ValueError, match="study must be one of"):
         study.study_parts("nope")
+    with pytest.raises(ValueError, match="schedule must be one of"):
+        study.study_parts("uav", "medium")
+    with pytest.raises(ValueError, match="has no schedules"):
+        study.study_parts("lunar", "long")
+
+
+def test_a_study_with_schedules_writes_into_a_folder_per_schedule(tmp_path, monkeypatch):
+    tiny = {"a": lambda: Config(seeds=(0,), episodes=3, learning_starts=20, hidden=(8,))}
+    monkeypatch.setitem(study.STUDIES, "tiny", tiny)
+    monkeypatch.setitem(study.SCHEDULES, "tiny", {"fast": {"eps_decay_steps": 10}, "slow": {"eps_decay_steps": 99}})
+    study.run_study("tiny", tmp_path, progress=False, eval_episodes=0)
+    study.run_study("tiny", tmp_path, progress=False, eval_episodes=0, schedule="slow")
+    import json
+    decay = {s: json.loads((tmp_path / s / "a" / "config.json").read_text())["config"]["eps_decay_steps"]
+             for s in ("fast", "slow")}
+    assert decay == {"fast": 10, "slow": 99}
 
 
 def test_uav_terminal_gain_is_msr_measured_factor():
