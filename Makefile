@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench data uav-study lunar-study venv clean
+.PHONY: lab test bench data uav-calibration uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -28,21 +28,30 @@ test: $(STAMP)
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
-	data/maze_eta_sweep/records.csv data/uav_calibration/records.csv.gz uav-study lunar-study
+	data/maze_eta_sweep/records.csv uav-calibration uav-study lunar-study
 
-# UAV (§4): the plain-DQN calibration run the uav preset was frozen from (about 1 minute) ...
-data/uav_calibration/records.csv.gz: | $(STAMP)
-	rm -rf data/uav_calibration
-	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 1500 --lr 1e-4 --gamma 0.9 \
-		--buffer-size 50000 --eps-end 0.05 --eps-decay-steps 30000 --learning-starts 1000 \
-		--target-update-interval 500 --no-progress --checkpoint-every 0 --out data/uav_calibration
-	gzip -n data/uav_calibration/records.csv
+# UAV (§4): the plain-DQN calibration runs the two ε schedules were frozen from (a few minutes each):
+# short = the uav preset (ε over 30000 steps), and the long candidates (60000, 90000; study.UAV_SCHEDULES)
+UAV_CAL = data/uav_calibration/short/records.csv.gz data/uav_calibration/long_60000/records.csv.gz \
+	data/uav_calibration/long_90000/records.csv.gz
+uav-calibration: $(UAV_CAL)
+data/uav_calibration/short/records.csv.gz: | $(STAMP)
+	rm -rf data/uav_calibration/short
+	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 1500 --eval-every 2500 \
+		--eval-episodes 50 --no-progress --checkpoint-every 0 --out data/uav_calibration/short
+	gzip -n data/uav_calibration/short/records.csv
+data/uav_calibration/long_%/records.csv.gz: | $(STAMP)
+	rm -rf data/uav_calibration/long_$*
+	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 5000 --eps-decay-steps $* \
+		--eval-every 2500 --eval-episodes 50 --no-progress --checkpoint-every 20000 --out data/uav_calibration/long_$*
+	gzip -n data/uav_calibration/long_$*/records.csv
 
-# ... and Table 1: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000 episodes, plus the ablation
-# parts <algo>_terminal (resumable; about 10 minutes a part on a 2-core laptop; parts can run in
-# parallel: --parts dqn, double, dueling, dqn_terminal, ...). Each part ends with a greedy evaluation.
+# ... and Table 1 under each schedule: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000
+# episodes, greedy evaluation every 2500 steps, plus the ablation parts <algo>_terminal (resumable;
+# parts can run side by side: --parts dqn, double, ...). Each part ends with a greedy evaluation.
 uav-study: | $(STAMP)
-	$(PY) -m msr_tutorial study uav --out data/uav_study --no-progress
+	$(PY) -m msr_tutorial study uav --schedule short --out data/uav_study --no-progress
+	$(PY) -m msr_tutorial study uav --schedule long --out data/uav_study --no-progress
 
 # LunarLander (§3.3, Fig. 8-9): DQN ± MSR (η = 5), seeds 0-4, and η = 1, 2, 10 on seeds 0-2, 2000 episodes
 # (about 45 minutes a part; Box2D cannot checkpoint, so an interrupted part reruns whole; the parts can

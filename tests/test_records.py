@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from msr_tutorial.evaluate import EVAL_COLUMNS, eval_summary, read_eval, write_eval
+from msr_tutorial.evaluate import EVAL_COLUMNS, EVALS_COLUMNS, eval_summary, read_eval, write_eval
 from msr_tutorial.records import (
     COLUMNS,
     frame,
@@ -35,7 +35,9 @@ def text_of(path: Path) -> str:
 
 
 def schema(path: Path) -> dict:
-    return EVAL_COLUMNS if path.name.startswith("greedy_eval") or "_eval_" in path.name else COLUMNS
+    if path.name.startswith("evals."):
+        return EVALS_COLUMNS
+    return EVAL_COLUMNS if path.name.startswith("greedy_eval") or "eval_" in path.name else COLUMNS
 
 
 def row(**changes) -> dict:
@@ -65,12 +67,12 @@ def test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes(tmp_pat
 
 
 def test_gzip_files_are_deterministic_and_atomic(tmp_path):
-    table = read_records(ROOT / "tests/data/v1_uav_dqn.csv.gz")
+    table = read_records(ROOT / "tests/data/v2_uav_dqn.csv.gz")
     write_records(tmp_path / "a.csv.gz", table)
     first = (tmp_path / "a.csv.gz").read_bytes()
     write_records(tmp_path / "a.csv.gz", table)
     assert (tmp_path / "a.csv.gz").read_bytes() == first == gzip.compress(gzip.decompress(first), mtime=0)
-    assert gzip.decompress(first).decode() == text_of(ROOT / "tests/data/v1_uav_dqn.csv.gz")
+    assert gzip.decompress(first).decode() == text_of(ROOT / "tests/data/v2_uav_dqn.csv.gz")
     assert [p.name for p in tmp_path.iterdir()] == ["a.csv.gz"]  # no temporary file left behind
 
 
@@ -92,7 +94,7 @@ def test_frame_builds_typed_tables_from_rows():
     assert {c: str(t) for c, t in empty.dtypes.items()} == {c: DTYPES[t] for c, t in COLUMNS.items()}
     table = frame([row(), row(episode=2, success=np.bool_(True), td_loss=np.float64(0.5), seed=np.int64(0))])
     assert {c: str(t) for c, t in table.dtypes.items()} == {c: DTYPES[t] for c, t in COLUMNS.items()}
-    expected = read_records(ROOT / "tests/data/v1_uav_dqn.csv.gz")
+    expected = read_records(ROOT / "tests/data/v2_uav_dqn.csv.gz")
     assert dict(table.dtypes) == dict(expected.dtypes)
     np.testing.assert_array_equal(table["eta"], frame([row(), row()])["eta"])  # NaN compares equal to NaN
     np.testing.assert_array_equal(table["td_loss"], [np.nan, 0.5])

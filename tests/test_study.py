@@ -67,21 +67,22 @@ def test_uav_terminal_gain_is_msr_measured_factor():
     assert study.terminal_gain("maze", 2.0, num_envs=8, steps=300)[0] > 1  # a goal or wall: magnified
 
 
-def test_terminal_gain_is_what_commit_0fb18bd_measured():
-    """The value the code at commit 0fb18bd gave (one seed, a short run): the rollout loop changed nothing."""
-    assert study.terminal_gain("uav", 2.0, num_envs=16, steps=500) == (1.5464368573734608, 762)
+def test_terminal_gain_is_pinned():
+    """One seed, a short run: (1.5464368573734608, 762) at commit 0fb18bd; eq. 14's target term
+    (a detected target changes the step reward before arriving) moved it to this value."""
+    assert study.terminal_gain("uav", 2.0, num_envs=16, steps=500) == (1.54625266195045, 762)
 
 
-def test_evaluate_models_reproduces_the_evaluation_of_commit_0fb18bd():
-    """tests/data/v1_eval_uav.csv.gz: `write_eval(path, evaluate_models([the two committed UAV
-    models], 10))` at commit 0fb18bd."""
+def test_evaluate_models_reproduces_its_pinned_table():
+    """tests/data/eval_uav.csv.gz: `write_eval(path, evaluate_models([the two models in
+    tests/data/uav_models], 10))`, made when eq. 14 got its target term (before it, the same models
+    gave tests/data/v1_eval_uav.csv.gz at commit 0fb18bd: same columns, other returns)."""
     from pathlib import Path
 
     data = Path(__file__).parent / "data"
-    models = [Path("data/models/uav_dqn_msr/dqn_msr2_s0.pt"), Path("data/models/uav_dqn_msr/dqn_s0.pt")]
-    root = Path(__file__).parent.parent
-    table, truth = evaluate_models([root / m for m in models], 10), read_eval(data / "v1_eval_uav.csv.gz")
-    assert list(table.columns) == list(truth.columns)
+    models = [data / "uav_models" / "dqn_msr2_s0.pt", data / "uav_models" / "dqn_s0.pt"]
+    table, truth = evaluate_models(models, 10), read_eval(data / "eval_uav.csv.gz")
+    assert list(table.columns) == list(truth.columns) == list(read_eval(data / "v1_eval_uav.csv.gz").columns)
     for c in truth:
         mine, theirs = np.asarray(table[c]), np.asarray(truth[c])
         assert mine.dtype == theirs.dtype and np.array_equal(mine, theirs, equal_nan=mine.dtype.kind == "f"), c
