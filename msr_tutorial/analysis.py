@@ -1,0 +1,139 @@
+"""Table 1 from a study's files: every metric per seed, summaries per setting, paired tests.
+
+A study part (e.g. `data/uav_study/short/dqn/`) holds the training records (`records.csv.gz`),
+the greedy evaluations during training (`evals.csv.gz`) and the final greedy evaluation
+(`greedy_eval.csv.gz`). `per_seed` turns them into one row per agent, indexed by (setting, seed):
+
+- `E_c`, `E_c_steps`: the paper's convergence episode (training hit rate ≥ 0.8, ε-greedy) and the
+  global step at which it came;
+- `greedy_E_c_steps`, `greedy_E_c`: the first of two consecutive greedy evaluations (ε = 0) with
+  success ≥ 0.8, in global steps and in the agent's episodes (not capped by ε);
+- `R_a`: mean episode-average raw reward over episodes 4001–5000 (the paper's);
+- `timeout_rate`: the share of episodes 4001–5000 that ran to the step limit without success;
+- `greedy_success`: the final agent's success over the 100 final greedy episodes.
+
+NaN marks a censored value (never converged). `settings` summarises each setting (mean and 95 %
+bootstrap CI over seeds, censored count); `paired` compares MSR with its baseline seed by seed
+(mean difference, paired bootstrap CI, exact sign-flip p) and adjusts the p-values with Holm's
+method across the algorithms, one family per metric. All on the environment's raw reward.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import checks
+from .metrics import (
+    average_reward_by_group,
+    convergence_by_group,
+    convergence_steps_by_group,
+    greedy_convergence,
+    holm,
+    paired_comparison,
+    summarize,
+)
+from .records import labels
+
+__all__ = ["METRICS", "timeout_rate_by_group", "read_part", "per_seed", "settings", "paired"]
+
+METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
+           "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
+           "R_a": "R_a (episodes 4001–5000)", "timeout_rate": "timeouts (episodes 4001–5000)",
+           "greedy_success": "final greedy success"}
+"""The per-seed metrics `per_seed` computes, with their names in tables."""
+
+
+def timeout_rate_by_group(table: pd.DataFrame, max_steps: int, start: int = 4000, end: int = 5000) -> pd.Series:
+    """Share of each agent's episodes (start, end] that reached `max_steps` without success: a
+    Series indexed by (setting, seed). (A crash on the very last allowed step also counts: the
+    record table does not tell it apart; it is rare.)"""
+    max_steps = checks.count(max_steps, "max_steps")
+    window = table[(table["episode"] > start) & (table["episode"] <= end)]
+    if window.empty:
+        raise ValueError(f"the table has no episodes in ({start}, {end}]")
+    timeout = (window["steps"] >= max_steps) & ~window["success"]
+    key = [labels(window).rename("setting"), window["seed"]]
+    return timeout.groupby(key, sort=False).mean().rename("timeout_rate")
+
+
+def read_part(folder: str | os.PathLike) -> dict:
+    """A study part's tables: {"records", "evals" (None if absent), "greedy_eval" (None if absent)}."""
+    from .evaluate import read_eval, read_evals
+    from .records import read_records
+
+    folder = Path(folder)
+    out = {"records": read_records(folder / "records.csv.gz")}
+    for name, reader in (("evals", read_evals), ("greedy_eval", read_eval)):
+        path = folder / f"{name}.csv.gz"
+        out[name] = reader(path) if path.exists() else None
+    return out
+
+
+def per_seed(records: pd.DataFrame, evals: pd.DataFrame | None = None, greedy_eval: pd.DataFrame | None = None,
+             max_steps: int = 200, start: int = 4000, end: int = 5000) -> pd.DataFrame:
+    """Every `METRICS` column for every agent: a DataFrame indexed by (setting, seed), in table
+    order. Without `evals` (or `greedy_eval`) their columns are left out. R_a and the timeout
+    rate need episodes (start, end]: a shorter table gives a clear error."""
+    out = pd.DataFrame({"E_c": convergence_by_group(records), "E_c_steps": convergence_steps_by_group(records)})
+    if evals is not None:
+        greedy = greedy_convergence(evals)
+        out["greedy_E_c_steps"] = greedy["greedy_ec_step"]
+        out["greedy_E_c"] = greedy["greedy_ec_episode"]
+    out["R_a"] = average_reward_by_group(records, start, end)
+    out["timeout_rate"] = timeout_rate_by_group(records, max_steps, start, end)
+    if greedy_eval is not None:
+        success = greedy_eval["success"].astype(float)
+        out["greedy_success"] = success.groupby([labels(greedy_eval), greedy_eval["seed"]], sort=False).mean()
+    return out
+
+
+def settings(per_seed_table: pd.DataFrame) -> pd.DataFrame:
+    """Per setting and metric: mean over seeds, 95 % bootstrap CI and the numbers of seeds with a
+    value and censored. Rows (setting, metric) in table order; columns n, n_censored, mean,
+    ci_low, ci_high."""
+    rows = {}
+    for setting, block in per_seed_table.groupby(level="setting", sort=False):
+        for metric in per_seed_table.columns:
+            s = summarize(block[metric].to_numpy())
+            rows[(setting, metric)] = {k: s[k] for k in ("n", "n_censored", "mean", "ci_low", "ci_high")}
+    table = pd.DataFrame.from_dict(rows, orient="index")
+    table.index = pd.MultiIndex.from_tuples(table.index, names=["setting", "metric"])
+    return table
+
+
+def paired(per_seed_tables: dict, base: str | None = None, treated: str | None = None) -> pd.DataFrame:
+    """MSR − baseline, paired by seed, for each algorithm and metric, with Holm-adjusted p-values.
+
+    `per_seed_tables`: {algorithm name: `per_seed` table holding two settings}; `base` and
+    `treated` name them in each table (default: its first and second setting). Returns rows
+    (algorithm, metric) with columns n (pairs with both values), n_censored (pairs left out
+    because one is censored), mean_diff, ci_low, ci_high, p (exact sign-flip) and p_holm (Holm
+    across the algorithms, per metric).
+    """
+    rows = {}
+    for algo, table in per_seed_tables.items():
+        names = list(table.index.unique("setting"))
+        if len(names) < 2 and (base is None or treated is None):
+            raise ValueError(f"the table for {algo!r} holds {names}: two settings are needed to pair")
+        b, t = base or names[0], treated or names[1]
+        for metric in table.columns:
+            x, y = table.loc[b, metric], table.loc[t, metric]
+            result = paired_comparison(x, y)
+            both = x.index.intersection(y.index)
+            result["n_censored"] = int(len(both) - result["n"])
+            rows[(algo, metric)] = result
+    out = pd.DataFrame.from_dict(rows, orient="index")
+    out.index = pd.MultiIndex.from_tuples(out.index, names=["algorithm", "metric"])
+    out["p_holm"] = np.nan
+    for metric in out.index.unique("metric"):
+        mask = out.index.get_level_values("metric") == metric
+        p = out.loc[mask, "p"].to_numpy()
+        ok = np.isfinite(p)
+        adjusted = np.full(p.shape, np.nan)
+        adjusted[ok] = holm(p[ok])
+        out.loc[mask, "p_holm"] = adjusted
+    return out[["n", "n_censored", "mean_diff", "ci_low", "ci_high", "p", "p_holm"]]

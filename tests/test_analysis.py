@@ -1,0 +1,71 @@
+"""Table 1 from a study's files: per-seed metrics, per-setting summaries, paired tests with Holm."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from msr_tutorial import Config, train
+from msr_tutorial.analysis import METRICS, paired, per_seed, read_part, settings, timeout_rate_by_group
+from msr_tutorial.records import frame
+
+
+def rows(agent, seed, msr, steps, success):
+    eta = 2.0 if msr else float("nan")
+    return [dict(agent=agent, seed=seed, algo="dqn", msr=msr, eta=eta, episode=k + 1, raw_return=0.0, steps=s,
+                 success=ok, avg_raw_reward=0.0, hit_rate=0.0, msr_modified=0, epsilon=0.05, td_loss=0.0,
+                 global_step=0) for k, (s, ok) in enumerate(zip(steps, success))]
+
+
+def test_timeout_rate_counts_step_limit_episodes_without_success_in_the_window():
+    table = frame(rows("dqn_s0", 0, False, [200, 200, 10, 200, 200], [False, False, True, True, False])
+                  + rows("dqn_msr2_s0", 0, True, [5, 200, 200, 200, 3], [False, False, False, False, False]))
+    rate = timeout_rate_by_group(table, max_steps=200, start=1, end=5)  # episodes 2-5
+    assert rate[("DQN", 0)] == 2 / 4  # episode 2 and 5; 4 reached the limit but succeeded
+    assert rate[("DQN + MSR (η=2)", 0)] == 3 / 4
+    with pytest.raises(ValueError, match="no episodes in"):
+        timeout_rate_by_group(table, max_steps=200, start=10, end=20)
+
+
+def per_seed_table(base, treated):
+    index = pd.MultiIndex.from_tuples([("A", s) for s in range(len(base))] + [("A + MSR", s) for s in range(len(base))],
+                                      names=["setting", "seed"])
+    return pd.DataFrame({"E_c": np.r_[base, treated]}, index=index)
+
+
+def test_paired_differences_by_seed_with_holm_across_algorithms():
+    base = np.arange(10.0) * 100
+    tables = {"one": per_seed_table(base, base + 5),  # later on every seed: p = 2 / 2^10
+              "two": per_seed_table(base, base[::-1]),  # differences cancel: p = 1
+              "three": per_seed_table(base, base + np.r_[1.0, -1.0].repeat(5))}  # ±1: p = 1
+    out = paired(tables)
+    one = out.loc[("one", "E_c")]
+    assert one["n"] == 10 and one["mean_diff"] == 5 and one["ci_low"] == one["ci_high"] == 5
+    assert one["p"] == pytest.approx(2 / 1024)
+    assert one["p_holm"] == pytest.approx(3 * 2 / 1024)  # the smallest of three, times 3
+    assert out.loc[("two", "E_c"), "p"] == pytest.approx(1.0) and out.loc[("two", "E_c"), "p_holm"] == 1.0
+    assert out.loc[("three", "E_c"), "mean_diff"] == 0
+
+
+def test_censored_pairs_are_left_out_and_counted():
+    base = np.arange(10.0) + 1000
+    treated = base + 50
+    treated[[2, 7]] = np.nan  # never converged
+    out = paired({"x": per_seed_table(base, treated)})
+    assert out.loc[("x", "E_c"), "n"] == 8 and out.loc[("x", "E_c"), "n_censored"] == 2
+    summary = settings(per_seed_table(base, treated))
+    assert summary.loc[("A + MSR", "E_c"), "n_censored"] == 2 and summary.loc[("A + MSR", "E_c"), "n"] == 8
+    assert summary.loc[("A", "E_c"), "mean"] == pytest.approx(base.mean())
+
+
+def test_per_seed_on_a_real_run_has_every_metric(tmp_path):
+    config = Config.for_env("uav", seeds=(0, 1), msr=True, baseline=True, episodes=40, learning_starts=100,
+                            hidden=(8,), eval_every=300, eval_episodes=3)
+    train(config, tmp_path, progress=False, records_file="records.csv.gz")
+    part = read_part(tmp_path)
+    assert part["greedy_eval"] is None and part["evals"] is not None
+    table = per_seed(part["records"], part["evals"], start=20, end=40)
+    assert list(table.columns) == [m for m in METRICS if m != "greedy_success"]
+    assert list(table.index) == [("DQN", 0), ("DQN", 1), ("DQN + MSR (η=2)", 0), ("DQN + MSR (η=2)", 1)]
+    assert table["timeout_rate"].between(0, 1).all() and np.isfinite(table["R_a"]).all()
+    with pytest.raises(ValueError, match="must lie within the 40 episodes"):
+        per_seed(part["records"])  # the paper's window 4001-5000 needs 5000 episodes
