@@ -9,8 +9,8 @@ from . import checks
 from .metrics import bootstrap_ci
 from .records import group_label, labels
 
-__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_rollout", "plot_reward_series", "plot_uav_rollout",
-           "plot_lunar_rollout"]
+__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_eval_curves", "plot_rollout", "plot_reward_series",
+           "plot_uav_rollout", "plot_lunar_rollout"]
 
 
 def seed_matrix(table: pd.DataFrame, column: str) -> dict[str, np.ndarray]:
@@ -46,6 +46,31 @@ def plot_curves(table: pd.DataFrame, column: str = "hit_rate", ax=None, smooth: 
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("episode")
     ax.set_ylabel((ylabel or column.replace("_", " ")) + (f" (mean of {smooth})" if smooth > 1 else ""))
+    ax.legend()
+    return ax
+
+
+def plot_eval_curves(evals: pd.DataFrame, column: str = "success_rate", ax=None, n_boot: int = 2000, seed: int = 0,
+                     ylabel: str | None = None):
+    """The greedy evaluations during training (`evaluate.EVALS_COLUMNS`) over global steps: mean
+    over seeds (line) and a 95 % percentile-bootstrap CI of the mean (band), per setting. Every
+    agent of a batch is evaluated at the same global steps until it has run all its episodes; the
+    curve of a setting ends where its first seed finished, so every point averages all seeds."""
+    import matplotlib.pyplot as plt
+
+    if column not in evals:
+        raise ValueError(f"the table has no column {column!r}; it has {list(evals.columns)}")
+    ax = ax or plt.subplots(figsize=(7, 4))[1]
+    for label, rows in evals.groupby(labels(evals), sort=False):
+        wide = rows.pivot(index="global_step", columns="agent", values=column).sort_index()
+        steps, vals = wide.index.to_numpy(), wide.to_numpy(dtype=float)  # [steps, agents], NaN after an agent ended
+        full = np.isfinite(vals).all(axis=1)  # the steps at which every seed was evaluated
+        steps, vals = steps[full], vals[full]
+        low, high = bootstrap_ci(vals.T, n_boot=n_boot, seed=seed)
+        line, = ax.plot(steps, vals.mean(axis=1), label=f"{label} ({vals.shape[1]} seeds)")
+        ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel("global step")
+    ax.set_ylabel(ylabel or "greedy " + column.replace("_", " "))
     ax.legend()
     return ax
 

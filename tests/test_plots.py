@@ -84,3 +84,23 @@ def test_curves_smooth_each_seed_with_a_trailing_mean():
     with pytest.raises(ValueError, match="smooth must be an integer >= 1"):
         plot_curves(curves_table(), smooth=0)
     plt.close("all")
+
+
+def test_eval_curves_average_the_seeds_over_global_steps_until_the_first_seed_ends():
+    from msr_tutorial.evaluate import EVALS_COLUMNS
+    from msr_tutorial.plots import plot_eval_curves
+    from msr_tutorial.records import frame
+
+    def ev(agent, seed, step, success):
+        return dict(agent=agent, seed=seed, algo="dqn", msr=False, eta=float("nan"), global_step=step,
+                    episode=step // 10, success_rate=success, mean_return=0.0, mean_steps=10.0, timeout_rate=0.0)
+
+    table = frame([ev("dqn_s0", 0, 100, 0.2), ev("dqn_s1", 1, 100, 0.4), ev("dqn_s0", 0, 200, 0.6),
+                   ev("dqn_s1", 1, 200, 0.8), ev("dqn_s1", 1, 300, 1.0)], EVALS_COLUMNS)  # seed 0 ended at 200
+    ax = plot_eval_curves(table)
+    np.testing.assert_allclose(ax.lines[0].get_xdata(), [100, 200])
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.3, 0.7])
+    assert ax.get_xlabel() == "global step" and ax.get_ylabel() == "greedy success rate"
+    with pytest.raises(ValueError, match="no column 'hit_rate'"):
+        plot_eval_curves(table, "hit_rate")
+    plt.close("all")
