@@ -38,7 +38,8 @@ from .metrics import (
 )
 from .records import labels
 
-__all__ = ["METRICS", "timeout_rate_by_group", "read_part", "per_seed", "settings", "paired"]
+__all__ = ["METRICS", "timeout_rate_by_group", "read_part", "per_seed", "settings", "paired", "success_at_epsilon",
+           "episode_at_epsilon"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -137,3 +138,37 @@ def paired(per_seed_tables: dict, base: str | None = None, treated: str | None =
         adjusted[ok] = holm(p[ok])
         out.loc[mask, "p_holm"] = adjusted
     return out[["n", "n_censored", "mean_diff", "ci_low", "ci_high", "p", "p_holm"]]
+
+
+def success_at_epsilon(paths, epsilons, episodes: int = 100) -> pd.DataFrame:
+    """The ε bound on the training hit rate: each saved model run ε-greedy at each ε in `epsilons`
+    on the same `episodes` final-evaluation episodes (`evaluate_models`). Returns one row per
+    model and ε: agent, seed, msr, epsilon, success_rate.
+
+    While training explores at rate ε, the hit rate it records is at most about what the agent
+    achieves at that ε; the final agent is the best the run produced, so its success at ε bounds
+    the hit rate any earlier episode at that ε could show.
+    """
+    from .evaluate import evaluate_models
+
+    out = []
+    for eps in epsilons:
+        eps = checks.real(eps, "epsilons", 0, 1)
+        table = evaluate_models(paths, episodes, epsilon=eps)
+        rate = table.groupby(["agent", "seed", "msr"], sort=False)["success"].mean().rename("success_rate")
+        out.append(rate.reset_index().assign(epsilon=eps))
+    return pd.concat(out, ignore_index=True)[["agent", "seed", "msr", "epsilon", "success_rate"]]
+
+
+def episode_at_epsilon(records: pd.DataFrame, epsilon: float) -> pd.Series:
+    """The first episode each agent trained at ε ≤ `epsilon` (the schedule falls with the global
+    steps, so this depends on the episodes' lengths): a Series indexed by (setting, seed); NaN if
+    ε never got that low."""
+    epsilon = checks.real(epsilon, "epsilon", 0, 1)
+
+    def first(rows: pd.DataFrame) -> float:
+        hits = np.flatnonzero(rows["epsilon"].to_numpy() <= epsilon + 1e-12)
+        return float(rows["episode"].to_numpy()[hits[0]]) if hits.size else float("nan")
+
+    key = [labels(records).rename("setting"), records["seed"]]
+    return records.groupby(key, sort=False)[["epsilon", "episode"]].apply(first).rename("episode_at_epsilon")

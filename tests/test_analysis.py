@@ -5,7 +5,16 @@ import pandas as pd
 import pytest
 
 from msr_tutorial import Config, train
-from msr_tutorial.analysis import METRICS, paired, per_seed, read_part, settings, timeout_rate_by_group
+from msr_tutorial.analysis import (
+    METRICS,
+    episode_at_epsilon,
+    paired,
+    per_seed,
+    read_part,
+    settings,
+    success_at_epsilon,
+    timeout_rate_by_group,
+)
 from msr_tutorial.records import frame
 
 
@@ -69,3 +78,23 @@ def test_per_seed_on_a_real_run_has_every_metric(tmp_path):
     assert table["timeout_rate"].between(0, 1).all() and np.isfinite(table["R_a"]).all()
     with pytest.raises(ValueError, match="must lie within the 40 episodes"):
         per_seed(part["records"])  # the paper's window 4001-5000 needs 5000 episodes
+
+
+def test_episode_at_epsilon_is_the_first_episode_at_or_below_it():
+    table = frame(rows("dqn_s0", 0, False, [5, 5, 5, 5], [False] * 4))
+    table["epsilon"] = [1.0, 0.5, 0.2, 0.1]
+    assert episode_at_epsilon(table, 0.2)[("DQN", 0)] == 3
+    assert np.isnan(episode_at_epsilon(table, 0.05)[("DQN", 0)])
+
+
+def test_success_at_epsilon_at_zero_is_the_greedy_evaluation():
+    from pathlib import Path
+
+    from msr_tutorial.evaluate import evaluate_models
+
+    models = sorted((Path(__file__).parent / "data" / "uav_models").glob("*.pt"))
+    table = success_at_epsilon(models, [0.0, 1.0], episodes=10)
+    assert list(table.columns) == ["agent", "seed", "msr", "epsilon", "success_rate"] and len(table) == 4
+    greedy = evaluate_models(models, 10).groupby("agent", sort=False)["success"].mean()
+    np.testing.assert_array_equal(table[table["epsilon"] == 0]["success_rate"], greedy.to_numpy())
+    assert (table[table["epsilon"] == 1]["success_rate"] < greedy.to_numpy()).all()  # random flying rarely arrives
