@@ -109,8 +109,9 @@ def settings(per_seed_table: pd.DataFrame) -> pd.DataFrame:
 def paired(per_seed_tables: dict, base: str | None = None, treated: str | None = None) -> pd.DataFrame:
     """MSR − baseline, paired by seed, for each algorithm and metric, with Holm-adjusted p-values.
 
-    `per_seed_tables`: {algorithm name: `per_seed` table holding two settings}; `base` and
-    `treated` name them in each table (default: its first and second setting). Returns rows
+    `per_seed_tables`: {algorithm name: `per_seed` table holding two settings or more}; `base`
+    and `treated` name the two to compare: a setting label, or {algorithm name: label} (default:
+    each table's first and second setting). Returns rows
     (algorithm, metric) with columns n (pairs with both values), n_censored (pairs left out
     because one is censored), mean_diff, ci_low, ci_high, p (exact sign-flip) and p_holm (Holm
     across the algorithms, per metric).
@@ -118,9 +119,11 @@ def paired(per_seed_tables: dict, base: str | None = None, treated: str | None =
     rows = {}
     for algo, table in per_seed_tables.items():
         names = list(table.index.unique("setting"))
-        if len(names) < 2 and (base is None or treated is None):
-            raise ValueError(f"the table for {algo!r} holds {names}: two settings are needed to pair")
-        b, t = base or names[0], treated or names[1]
+        b = base.get(algo) if isinstance(base, dict) else base
+        t = treated.get(algo) if isinstance(treated, dict) else treated
+        b, t = b or (names[0] if names else None), t or (names[1] if len(names) > 1 else None)
+        if b not in names or t not in names:
+            raise ValueError(f"the table for {algo!r} holds the settings {names}: cannot pair {b!r} with {t!r}")
         for metric in table.columns:
             x, y = table.loc[b, metric], table.loc[t, metric]
             result = paired_comparison(x, y)

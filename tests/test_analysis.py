@@ -98,3 +98,14 @@ def test_success_at_epsilon_at_zero_is_the_greedy_evaluation():
     greedy = evaluate_models(models, 10).groupby("agent", sort=False)["success"].mean()
     np.testing.assert_array_equal(table[table["epsilon"] == 0]["success_rate"], greedy.to_numpy())
     assert (table[table["epsilon"] == 1]["success_rate"] < greedy.to_numpy()).all()  # random flying rarely arrives
+
+
+def test_paired_names_the_settings_per_algorithm():
+    base = np.arange(10.0)
+    table = pd.concat([per_seed_table(base, base + 1),
+                       per_seed_table(base, base + 3).rename(index={"A + MSR": "A, ablation"}).loc[["A, ablation"]]])
+    out = paired({"x": table}, base={"x": "A"}, treated={"x": "A, ablation"})
+    assert out.loc[("x", "E_c"), "mean_diff"] == 3
+    assert paired({"x": table}).loc[("x", "E_c"), "mean_diff"] == 1  # the first two settings
+    with pytest.raises(ValueError, match="cannot pair 'A' with 'B'"):
+        paired({"x": table}, treated="B")
