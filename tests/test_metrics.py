@@ -27,6 +27,9 @@ from msr_tutorial.metrics import (
 from msr_tutorial.records import frame, read_records
 
 DATA = Path(__file__).resolve().parent.parent / "data"
+V1_UAV = pd.read_csv(Path(__file__).parent / "data" / "v1_uav_study_metrics.csv")
+"""Per-seed E_c and R_a of the first UAV study (before eq. 14's target term and the two-stream
+dueling network), from its committed record tables: algo, setting, seed, E_c, R_a."""
 
 
 def tiny(n: int, agents: dict, **columns) -> pd.DataFrame:
@@ -86,17 +89,16 @@ def test_iqm_is_the_interquartile_mean_it_always_was():
     for n in range(1, 40):
         v = rng.normal(size=n)
         assert iqm(v) == pytest.approx(by_hand(v), rel=1e-12, abs=1e-15)
-    for algo in ("dqn", "double", "dueling"):
-        table = read_records(DATA / "uav_study" / algo / "records.csv.gz")
-        for metric in (convergence_by_group(table), average_reward_by_group(table)):
-            for _, v in metric.groupby(level=0):
-                assert iqm(v) == pytest.approx(by_hand(v), rel=1e-12)
+    for _, block in V1_UAV.groupby(["algo", "setting"]):
+        for metric in ("E_c", "R_a"):
+            assert iqm(block[metric]) == pytest.approx(by_hand(block[metric].to_numpy()), rel=1e-12)
 
 
 def test_bootstrap_cis_match_the_hand_written_bootstrap_within_resampling_noise():
     """The scipy CIs (`scipy.stats.bootstrap`, percentile, 10,000 resamples, seed 0) of E_c and R_a
-    on the committed UAV study, against the numbers the hand-written bootstrap (`bootstrap_ci` at commit 0fb18bd:
-    resample seeds with `default_rng(0).integers`, `np.quantile`) printed for the same tables.
+    of the first UAV study (version 1: its per-seed values are kept in tests/data/v1_uav_study_metrics.csv),
+    against the numbers the hand-written bootstrap (`bootstrap_ci` at commit 0fb18bd: resample seeds with
+    `default_rng(0).integers`, `np.quantile`) printed for the same tables.
 
     Tolerance: 3 % of the CI's width. Rerunning with 30 seeds showed each endpoint's resampling
     noise to be 0.6-0.8 % of the width (sd), so 3 % is about 4 sd. With scipy 1.17.1 the numbers
@@ -109,9 +111,9 @@ def test_bootstrap_cis_match_the_hand_written_bootstrap_within_resampling_noise(
           "dueling": {"E_c": [(1289.6, 1359.3), (1293.3975, 1393.3025)],
                       "R_a": [(0.19491584900601816, 0.2299022750734951), (0.15932482918338017, 0.23846982673683093)]}}
     for algo, expected in v1.items():
-        table = read_records(DATA / "uav_study" / algo / "records.csv.gz")
-        for name, metric in (("E_c", convergence_by_group(table)), ("R_a", average_reward_by_group(table))):
-            summary = summarize(metric)
+        rows = V1_UAV[V1_UAV["algo"] == algo].set_index(["setting", "seed"])
+        for name in ("E_c", "R_a"):
+            summary = summarize(rows[name])
             for (low, high), (_, got) in zip(expected[name], summary.iterrows()):
                 tol = 0.03 * (high - low)
                 assert got["ci_low"] == pytest.approx(low, abs=tol) and got["ci_high"] == pytest.approx(high, abs=tol)
@@ -154,10 +156,10 @@ def test_prob_improves_pairs_by_seed_and_ranks_censored_last():
     assert np.isnan(prob_improves({0: 1}, {1: 1})[0])
 
 
-def test_prob_improves_on_the_uav_study():
-    """The values notebook 04 printed: P(MSR converges earlier) over 10 seeds."""
+def test_prob_improves_on_the_first_uav_study():
+    """The values notebook 04 printed for the version-1 study: P(MSR converges earlier), 10 seeds."""
     for algo, expected in (("dqn", 0.2), ("double", 0.4)):
-        ec = convergence_by_group(read_records(DATA / "uav_study" / algo / "records.csv.gz"))
+        ec = V1_UAV[V1_UAV["algo"] == algo].set_index(["setting", "seed"])["E_c"]
         base, msr = ec.index.get_level_values("setting").unique()
         assert prob_improves(ec[base], ec[msr]) == (expected, 10)
 
@@ -208,7 +210,7 @@ def test_greedy_convergence_needs_two_consecutive_evaluations():
 
 
 def test_training_convergence_in_steps_is_the_global_step_of_the_ec_episode():
-    table = read_records(DATA / "uav_study" / "dqn" / "records.csv.gz")
+    table = read_records(DATA / "uav_study" / "short" / "dqn" / "records.csv.gz")
     episodes, steps = convergence_by_group(table), convergence_steps_by_group(table)
     assert steps.index.equals(episodes.index)
     row = table[(table["agent"] == "dqn_s0") & (table["episode"] == episodes[("DQN", 0)])]
