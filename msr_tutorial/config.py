@@ -158,8 +158,9 @@ PRESETS: dict[str, dict] = {
     # 1000 steps per episode (LunarLander-v3's own limit). The paper gives no network or target
     # period; ours, chosen before any run and not tuned: MLP 64×64 (a common size for LunarLander,
     # and 1.5× the throughput of 128×128 here, see bench/), target copy every 1000 steps, 10000
-    # steps of collection, ε over the first 100000 steps. 2000 episodes: what fits one sitting
-    # (about 45 minutes a study part here), since live Box2D envs cannot be checkpointed.
+    # steps of collection, ε over the first 100000 steps. 2000 episodes and no checkpoints: what
+    # fitted one sitting (about 45 minutes a study part here) before LunarLander runs could be
+    # checkpointed (`envs.replayable`: explicit reset seeds and action replay).
     "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "eps_decay_steps": 100_000,
               "learning_starts": 10_000, "target_update_interval": 1000, "hidden": (64, 64), "episodes": 2000,
               "checkpoint_every": 0},

@@ -24,8 +24,9 @@ whether MSR does more than scaling the terminal rewards.
 `python -m msr_tutorial study lunar` runs §3.3 (Fig. 8–9) on LunarLander-v3 for 2000 episodes:
 part `dqn` is DQN and DQN + MSR (η = 5) on seeds 0–4; part `eta_sweep` adds η = 1, 2, 10 on seeds
 0–2 (η = 5 and no MSR on those seeds are part `dqn`'s agents: an agent's run depends only on its
-seed). Box2D envs cannot be checkpointed, so a lunar part is rerun whole after an interrupt; the
-parts can run side by side (`--parts dqn`, `--parts eta_sweep`), about 45 minutes each here.
+seed). Its parts were made with checkpoint_every 0 (before LunarLander runs became resumable through
+`envs.replayable`), so an interrupted one reruns whole; they can run side by side (`--parts dqn`,
+`--parts eta_sweep`), about 45 minutes each here.
 """
 
 from __future__ import annotations

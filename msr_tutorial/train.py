@@ -23,7 +23,7 @@ import torch
 
 from .config import Config
 from .dqn import DQN, linear_epsilon
-from .envs import CHECKPOINTABLE_ENVS, make_env, success_of
+from .envs import make_env, success_of
 from .msr import MSRTransform
 from .records import atomic_write_bytes, frame, write_records
 from .replay import ReplayBuffer
@@ -239,9 +239,6 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     check_writable(out)
     ckpt, records_path, config_path = out / "checkpoint.pt", out / records_file, out / "config.json"
     meta = {"config": dataclasses.asdict(config), "command": command}
-    if config.checkpoint_every and config.env not in CHECKPOINTABLE_ENVS:
-        raise ValueError(f"checkpoint_every must be 0 for env {config.env!r}: its live Gymnasium envs "
-                         f"cannot be checkpointed (checkpoints work for {sorted(CHECKPOINTABLE_ENVS)})")
     if config_path.exists():
         old = json.loads(config_path.read_text())
         meta["command"] = old.get("command") or command

@@ -28,7 +28,6 @@ def test_train_writes_table_and_config(tmp_path, capsys):
     (["--eta", "-1", "--msr"], "eta must be finite and > 0"),
     (["--seeds", "a-b"], "seeds must look like"),
     (["--env-kwargs", '{"bogus": 1}'], "env_kwargs {'bogus': 1} do not fit env 'maze'"),
-    (["--env", "lunar", "--checkpoint-every", "100"], "checkpoint_every must be 0 for env 'lunar'"),
     (["--record", "x.rrd", "--frame-every", "0"], "frame_every must be an integer >= 1"),
 ])
 def test_bad_arguments_exit_2_without_traceback(tmp_path, args, message):

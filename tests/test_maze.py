@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from msr_tutorial.envs import ENV_IDS, make_env, success_of
 from msr_tutorial.envs.maze import DEFAULT_LAYOUT, BatchedGridMaze, GridMaze
+from msr_tutorial.envs.replayable import ReplayableVectorEnv, episode_seed
 
 UP, DOWN, LEFT, RIGHT = range(4)
 
@@ -287,11 +288,13 @@ def test_reset_mask_restarts_only_the_masked_envs():
 
 def test_make_env_gives_a_sync_vector_env_without_autoreset_for_other_envs():
     env = make_env("lunar", 3)
-    assert isinstance(env, gym.vector.SyncVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
+    assert isinstance(env.unwrapped, gym.vector.SyncVectorEnv)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
+    assert isinstance(env, ReplayableVectorEnv)  # restarts from explicit seeds, so a checkpoint can replay it
     refs = [gym.make(ENV_IDS["lunar"]) for _ in range(3)]  # N separate Gymnasium envs
     obs, _ = env.reset(seed=[7, 8, 9])
     np.testing.assert_array_equal(obs, [r.reset(seed=7 + i)[0] for i, r in enumerate(refs)])
-    rng, n_ends = np.random.default_rng(0), 0
+    rng, n_ends, episodes = np.random.default_rng(0), 0, [0, 0, 0]
     for _ in range(300):
         actions = rng.integers(0, 4, 3)
         obs, reward, terminated, truncated, info = env.step(actions)
@@ -306,8 +309,9 @@ def test_make_env_gives_a_sync_vector_env_without_autoreset_for_other_envs():
         n_ends += done.sum()
         if done.any():
             obs, _ = env.reset(options={"reset_mask": done})
-            for i in np.flatnonzero(done):
-                np.testing.assert_array_equal(obs[i], refs[i].reset()[0])
+            for i in np.flatnonzero(done):  # env i's k-th episode starts from episode_seed(its seed, k)
+                episodes[i] += 1
+                np.testing.assert_array_equal(obs[i], refs[i].reset(seed=episode_seed(7 + i, episodes[i]))[0])
     assert n_ends > 3
     env.close()
 

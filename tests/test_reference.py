@@ -8,10 +8,12 @@
   bit) against unintended changes.
 - `v1_<name>.csv.gz` were made at commit 0fb18bd (before the restructuring into config.py,
   checkpoints.py, rollouts.py, Gymnasium vector envs and pandas tables, when MSR ran inside the
-  replay buffer) on the maze and LunarLander (`V1_CONFIGS`); today's trainer reproduces them bit
-  for bit. Its UAV tables were retired when eq. 14's target term was added to the env.
-- `v2_<name>.csv.gz` (`V2_CONFIGS`, the UAV task) were made when eq. 14 got its target term and
-  Dueling DQN its two streams (the commit after 0dd7393), by the autograd update.
+  replay buffer) on the maze (`V1_CONFIGS`); today's trainer reproduces them bit for bit. Its UAV
+  tables were retired when eq. 14's target term was added to the env, its LunarLander table when
+  every LunarLander episode got an explicit reset seed (`envs.replayable`).
+- `v2_<name>.csv.gz` (`V2_CONFIGS`) were made by the autograd update: the UAV ones when eq. 14 got
+  its target term and Dueling DQN its two streams (the commit after 0dd7393), the LunarLander
+  one when its episodes got explicit reset seeds.
 - `reference_dueling.csv.gz` and `reference_fused_dueling.csv.gz` were remade then too, by the
   autograd update (the single-layer dueling head before it has no successor to compare with).
 After an intended change of learning, rewrite the fused ones and say so in the commit:
@@ -44,12 +46,12 @@ def _uav(algo: str, **kw) -> Config:
 V2_CONFIGS = {
     **{f"uav_{a}": (lambda a=a: _uav(a, msr=True, eta=(2.0,), baseline=True)) for a in ALGOS},
     "uav_terminal": lambda: _uav("dqn", terminal_scale=1.55),
-}
-"""The short UAV runs that made `v2_<name>.csv.gz`."""
-
-V1_CONFIGS = {
     "lunar_dqn": lambda: Config.for_env("lunar", seeds=(0, 1), msr=True, eta=(5.0, 1.0), baseline=True, episodes=6,
                                         learning_starts=200, eps_decay_steps=600, hidden=(16,), buffer_size=3000),
+}
+"""The short runs that made `v2_<name>.csv.gz`."""
+
+V1_CONFIGS = {
     "maze_autograd_ref": lambda: Config(algo="dqn", seeds=(0, 1, 2), msr=True, eta=(2.0, 0.5), baseline=True,
                                         episodes=50, learning_starts=100, buffer_size=2000, eps_decay_steps=500,
                                         hidden=(16,), fused_adam=False),

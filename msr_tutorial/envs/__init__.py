@@ -9,7 +9,9 @@ Training, evaluation and rollouts talk to a `gymnasium.vector.VectorEnv` without
 `make_env`: `reset(seed=...)` → (obs [n, obs_dim] float32, info), `step(actions [n])` → (obs, reward
 [n] float64, terminated [n], truncated [n], info), and `reset(options={"reset_mask": mask})` to
 restart the finished envs. Our envs come from their `vector_entry_point`; any other env (LunarLander)
-is a `SyncVectorEnv` of Gymnasium envs in `AutoresetMode.DISABLED`.
+is a `SyncVectorEnv` of Gymnasium envs in `AutoresetMode.DISABLED`, wrapped in a
+`ReplayableVectorEnv` (every episode reset with an explicit seed, the actions since kept), so
+that a checkpoint can hold every env's state: plain arrays (`get_state`, `set_state`).
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .. import checks
+from .replayable import ReplayableVectorEnv
 
-__all__ = ["ENV_IDS", "CHECKPOINTABLE_ENVS", "make_env", "success_of"]
+__all__ = ["ENV_IDS", "make_env", "success_of", "ReplayableVectorEnv"]
 
 gym.register(id="msr_tutorial/GridMaze-v0", entry_point="msr_tutorial.envs.maze:GridMaze",
              vector_entry_point="msr_tutorial.envs.maze:BatchedGridMaze")
@@ -29,10 +32,6 @@ gym.register(id="msr_tutorial/UAVSearch-v0", entry_point="msr_tutorial.envs.uav:
 
 ENV_IDS = {"maze": "msr_tutorial/GridMaze-v0", "uav": "msr_tutorial/UAVSearch-v0", "lunar": "LunarLander-v3"}
 """Short names the CLI accepts, and the Gymnasium ids they stand for."""
-
-CHECKPOINTABLE_ENVS = {"maze", ENV_IDS["maze"], "uav", ENV_IDS["uav"]}
-"""Envs whose batched form is plain numpy state, so a training checkpoint can hold it."""
-
 
 OWN_VECTOR_ENVS = (ENV_IDS["maze"], ENV_IDS["uav"])
 """Our envs, whose batched numpy form Gymnasium makes through their `vector_entry_point`."""
@@ -44,8 +43,10 @@ def make_env(env: str, num_envs: int, env_kwargs: dict | None = None, **make_kwa
 
     Our envs (`OWN_VECTOR_ENVS`) are made through their `vector_entry_point`: `env_kwargs` go to the batched
     class. Any other env becomes `gym.make_vec(..., vectorization_mode="sync")` with
-    `AutoresetMode.DISABLED`: `env_kwargs` and `make_kwargs` (e.g. `render_mode="rgb_array"`) go to
-    each `gym.make`; such a vector env refuses to step a finished sub-env until it is reset.
+    `AutoresetMode.DISABLED`, wrapped in a `ReplayableVectorEnv`: `env_kwargs` and `make_kwargs`
+    (e.g. `render_mode="rgb_array"`) go to each `gym.make`; such a vector env refuses to step a
+    finished sub-env until it is reset, and restarts an env without a given seed from
+    `replayable.episode_seed` of its first seed.
     DQN needs a Discrete action space and a flat Box observation space. Every misfit (unknown env,
     kwargs the env does not take, an env that cannot be made) raises a one-line `ValueError`.
     """
@@ -59,8 +60,9 @@ def make_env(env: str, num_envs: int, env_kwargs: dict | None = None, **make_kwa
             vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                                **kwargs, **make_kwargs)
         else:
-            vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
-                               vector_kwargs={"autoreset_mode": AutoresetMode.DISABLED}, **kwargs, **make_kwargs)
+            vec = ReplayableVectorEnv(gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
+                                                   vector_kwargs={"autoreset_mode": AutoresetMode.DISABLED},
+                                                   **kwargs, **make_kwargs))
     except TypeError as e:  # an unknown keyword argument
         raise ValueError(f"env_kwargs {kwargs} do not fit env {env!r}: {e}") from None
     except gym.error.Error as e:  # e.g. a missing optional dependency (box2d)
