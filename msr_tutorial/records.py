@@ -13,6 +13,8 @@ ends, gzip with mtime 0 (the same table always gives the same bytes).
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import gzip
 import io
 import json
@@ -26,7 +28,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["COLUMNS", "atomic_write_bytes", "frame", "read_table", "write_table", "read_records", "write_records",
+__all__ = ["COLUMNS", "atomic_write_bytes", "remove_temporaries",
+           "frame", "read_table", "write_table", "read_records", "write_records",
            "provenance", "select", "group_label", "labels"]
 
 COLUMNS = {
@@ -56,17 +59,41 @@ BOOL_TEXT = {"0": False, "1": True, "False": False, "True": True}
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write `data` to `path` via a temporary file and `os.replace`: never a half-written file."""
+    """Write `data` to `path` via a temporary file, fsync and `os.replace`: never a half-written file.
+
+    On any failure (a full disk: ENOSPC, at write, fsync or close) the temporary file is removed, the
+    file at `path` is left as it was (so the last complete checkpoint or table stays usable), and the
+    OSError names `path` (a bare ENOSPC from `write` names no file).
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+            f.flush()
+            os.fsync(f.fileno())  # a full disk shows here on filesystems that allocate late
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are for sharing
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as e:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):  # the same subclass for the same errno (FileNotFoundError, ...)
+            raise OSError(e.errno, e.strerror or str(e), str(path)) from None
         raise
+
+
+def remove_temporaries(directory: str | os.PathLike, names) -> list[Path]:
+    """Remove the leftovers `atomic_write_bytes` leaves when its process is killed (`.<name>.*.tmp`,
+    for each of `names`) in `directory`; returns what was removed. Called when a run starts: a
+    SIGKILL runs no cleanup, so the next start does it."""
+    directory, removed = Path(directory), []
+    for name in names:
+        for tmp in directory.glob(f".{glob.escape(name)}.*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+                removed.append(tmp)
+    return removed
 
 
 def _column(values, typ, name: str) -> pd.Series:
@@ -91,7 +118,17 @@ def _typed(table, columns: Mapping) -> pd.DataFrame:
     missing = [c for c in columns if c not in table]
     if missing:
         raise ValueError(f"the table lacks the columns {missing}")
+    _check_lengths(table, columns)
     return pd.DataFrame({c: _column(table[c], typ, c) for c, typ in columns.items()})
+
+
+def _check_lengths(table, columns) -> None:
+    """Every column as long as the first: ragged columns (a dict of lists) would otherwise be
+    aligned by pandas into fewer rows, or padded, without a word."""
+    lengths = {c: len(table[c]) if hasattr(table[c], "__len__") and not isinstance(table[c], str) else 1
+               for c in columns}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"the table's columns must all have the same length, got {lengths}")
 
 
 def frame(rows, columns: Mapping = COLUMNS) -> pd.DataFrame:
@@ -114,6 +151,7 @@ def write_table(path: str | os.PathLike, table, columns) -> None:
     if isinstance(columns, Mapping):
         df = _typed(table, columns)
     else:
+        _check_lengths(table, columns)
         df = pd.DataFrame({c: table[c] for c in columns})
     out = {}
     for c in df.columns:

@@ -161,8 +161,8 @@ def test_missing_file_and_header_only_file(tmp_path):
 
 def test_provenance_reads_the_command_beside_a_table(tmp_path):
     study = ROOT / "data/uav_study/long/dqn"
-    assert provenance(study / "records.csv.gz") == ("made by: python -m msr_tutorial study uav --schedule long --parts dqn "
-                                                    "--out data/uav_study --no-progress")
+    assert provenance(study / "records.csv.gz") == (
+        "made by: python -m msr_tutorial study uav --schedule long --parts dqn --out data/uav_study --no-progress")
     assert provenance(study) == provenance(study / "greedy_eval.csv.gz")
     with pytest.raises(FileNotFoundError, match="no config.json at"):
         provenance(tmp_path / "records.csv")
