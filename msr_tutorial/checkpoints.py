@@ -6,11 +6,20 @@
 - `<agent>.pt` (`save_models`, `train --save-model DIR`): one agent's Q-network as it was when it
   finished its episodes, with its config and spec; `load_model` reads it back weights-only (plain
   tensors and containers, nothing that runs code).
+
+Both are written in a checked envelope (`ENVELOPE_FORMAT`): a weights-only torch file
+`{"format": "msr_tutorial.sha256/1", "sha256": <hex>, "payload": <uint8 tensor>}` whose payload is
+the torch file of the state itself and whose `sha256` is the SHA-256 of those payload bytes. The
+checksum lives in the same file as what it checks, so one atomic rename writes both (a sidecar
+file could be left stale by a kill between two renames); any changed byte of the payload, or of
+the stored checksum, is a clear error on load instead of a silently different run. Model files of
+`MODEL_FORMAT` saved before the envelope (such as those in data/models/) still load, unchecked.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
 import json
 import os
@@ -23,12 +32,15 @@ from .config import Config
 from .dqn import DQN
 from .records import atomic_write_bytes
 
-__all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "save_checkpoint", "load_checkpoint", "save_models", "load_model",
+__all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "ENVELOPE_FORMAT", "write_checked", "read_checked",
+           "save_checkpoint", "load_checkpoint", "save_models", "load_model",
            "saved_config", "check_writable"]
 
 MODEL_FORMAT = "msr_tutorial.model/1"
 CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/3"
 """Version 3: plain tensors and containers only (read weights-only); 2 pickled the trainer's objects."""
+ENVELOPE_FORMAT = "msr_tutorial.sha256/1"
+"""The checked envelope every checkpoint and model file is written in (see the module docstring)."""
 
 _ARRAYS = ("obs", "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss")
 """The Trainer's numpy arrays a checkpoint keeps (as tensors)."""
@@ -42,6 +54,49 @@ def _torch_bytes(obj) -> bytes:
     buf = io.BytesIO()
     torch.save(obj, buf)
     return buf.getvalue()
+
+
+def write_checked(path: str | os.PathLike, state: dict) -> None:
+    """Write `state` (tensors and plain containers) to `path` atomically, in the checked envelope."""
+    payload = _torch_bytes(state)
+    envelope = {"format": ENVELOPE_FORMAT, "sha256": hashlib.sha256(payload).hexdigest(),
+                "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}
+    atomic_write_bytes(path, _torch_bytes(envelope))
+
+
+class DamagedFile(ValueError):
+    """A file that cannot be read, or whose checksum does not match: its message names the file."""
+
+
+def read_checked(path: str | os.PathLike, what: str, fix: str, legacy: bool = False):
+    """The state in a file written by `write_checked`, read weights-only and verified.
+
+    `what` names the file's kind and `fix` the way forward in the one-line errors (`DamagedFile`).
+    `legacy`: also accept a bare (unchecked) state of an earlier version, returned as it is.
+    """
+    path = Path(path)
+    try:
+        outer = torch.load(path, weights_only=True)
+    except Exception as e:  # empty, truncated, random bytes, or a pickle holding more than tensors
+        lines = str(e).strip().splitlines() or [type(e).__name__]
+        raise DamagedFile(f"the {what} {path} cannot be read ({type(e).__name__}: {lines[0][:200]}); {fix}") from None
+    if not (isinstance(outer, dict) and outer.get("format") == ENVELOPE_FORMAT):
+        if legacy:
+            return outer
+        return None  # not ours, or an earlier version: the caller says which
+    payload = outer.get("payload")
+    digest = outer.get("sha256")
+    if not (isinstance(payload, torch.Tensor) and payload.dtype == torch.uint8 and payload.dim() == 1
+            and isinstance(digest, str)):
+        raise DamagedFile(f"the {what} {path} is damaged (its envelope lacks the payload or checksum); {fix}")
+    data = payload.numpy().tobytes()
+    if hashlib.sha256(data).hexdigest() != digest:
+        raise DamagedFile(f"the {what} {path} is damaged (its SHA-256 checksum does not match its contents); "
+                          f"{fix}")
+    try:
+        return torch.load(io.BytesIO(data), weights_only=True)
+    except Exception as e:
+        raise DamagedFile(f"the {what} {path} cannot be read ({type(e).__name__}); {fix}") from None
 
 
 def _tensor(a) -> torch.Tensor:
@@ -61,7 +116,7 @@ def save_checkpoint(trainer, path: Path) -> None:
         "env": {"arrays": {k: _tensor(v) for k, v in env["arrays"].items()}, "rngs": env["rngs"]},
         "dqn": trainer.dqn.state_dict(),
     }
-    atomic_write_bytes(path, _torch_bytes(state))
+    write_checked(path, state)
 
 
 def saved_config(fields: dict, where: Path) -> dict:
@@ -79,19 +134,27 @@ def saved_config(fields: dict, where: Path) -> dict:
 
 def load_checkpoint(path: Path, config: Config):
     """The `Trainer` saved at `path`, which must have been made with `config`."""
-    from .train import Trainer
-
-    try:
-        state = torch.load(path, weights_only=True)
-    except Exception as e:  # damaged, not a checkpoint, or one that holds objects (an older version)
-        raise ValueError(f"the checkpoint {path} cannot be read ({str(e).splitlines()[0]}); delete it to "
-                         f"start the run afresh") from None
+    fix = "delete it to start the run afresh (or restore it and its run from a backup)"
+    state = read_checked(path, "checkpoint", fix)
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"the checkpoint {path} was written by another version of msr_tutorial; finish the run "
                          f"with that version, or delete the checkpoint to start afresh")
-    if saved_config(state["config"], path) != saved_config(dataclasses.asdict(config), path):
-        raise ValueError(f"the checkpoint {path} was made with another config; resume with the same "
-                         f"arguments, or start afresh in another out_dir")
+    if not isinstance(state.get("config"), dict):
+        raise ValueError(f"the checkpoint {path} is damaged (it holds no config); {fix}")
+    from .train import check_same_config
+
+    check_same_config(state["config"], config, path)
+    try:
+        return _restore(state, config)
+    except (KeyError, TypeError, AttributeError, RuntimeError, IndexError, ValueError) as e:
+        raise ValueError(f"the checkpoint {path} does not hold a whole trainer ({type(e).__name__}: {e}); "
+                         f"{fix}") from None
+
+
+def _restore(state: dict, config: Config):
+    """A Trainer with `state` (a checkpoint's) restored into it."""
+    from .train import Trainer
+
     trainer = Trainer(config)
     for k in _ARRAYS:
         setattr(trainer, k, state["trainer"][k].numpy())
@@ -104,6 +167,7 @@ def load_checkpoint(path: Path, config: Config):
     trainer.env.set_state({"arrays": {k: v.numpy() for k, v in state["env"]["arrays"].items()},
                            "rngs": state["env"]["rngs"]})
     trainer.dqn.load_state_dict(state["dqn"])
+    trainer.resumed_episodes = int(trainer.episode_count.min())
     return trainer
 
 
@@ -121,7 +185,7 @@ def save_models(trainer, directory: str | os.PathLike) -> list[Path]:
                  "obs_dim": trainer.obs_dim, "n_actions": trainer.n_actions,
                  "episodes": int(trainer.episode_count[i]), "params": params}
         paths.append(directory / f"{spec['agent']}.pt")
-        atomic_write_bytes(paths[-1], _torch_bytes(model))
+        write_checked(paths[-1], model)
     return paths
 
 
@@ -130,12 +194,18 @@ def load_model(path: str | os.PathLike):
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}: train with --save-model to make one")
-    try:
-        state = torch.load(path, weights_only=True)
-    except Exception as e:  # not a torch file, or one holding more than tensors and containers
-        raise ValueError(f"{path} is not a model saved by msr_tutorial: {str(e).splitlines()[0]}") from None
+    fix = "it is not a model saved by msr_tutorial, or a damaged one: save it again (train --save-model)"
+    state = read_checked(path, "model file", fix, legacy=True)
     if not isinstance(state, dict) or state.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path} is not a model saved by msr_tutorial (format {MODEL_FORMAT})")
+    try:
+        return _model(state)
+    except (KeyError, TypeError, AttributeError, RuntimeError, IndexError, ValueError) as e:
+        raise ValueError(f"the model file {path} does not hold a whole model ({type(e).__name__}: {e}); {fix}") \
+            from None
+
+
+def _model(state: dict):
     config = Config(**state["config"])
     spec = state["agent"]
     dqn = DQN.from_config(config, [spec["seed"]], state["obs_dim"], state["n_actions"])

@@ -157,14 +157,14 @@ def test_resume_accepts_a_config_saved_before_a_field_existed(tmp_path):
 
 
 def test_resume_from_a_checkpoint_saved_before_a_field_existed(tmp_path):
-    import torch
+    from msr_tutorial.checkpoints import read_checked, write_checked
     config = Config(seeds=(0,), checkpoint_every=100, **QUICK)
     full = train(config, progress=False)
 
     interrupt_after(config, tmp_path, full["global_step"].max() // 2)
-    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    state = read_checked(tmp_path / "checkpoint.pt", "checkpoint", "")
     del state["config"]["terminal_scale"]  # as written by an older version
-    torch.save(state, tmp_path / "checkpoint.pt")
+    write_checked(tmp_path / "checkpoint.pt", state)
     meta = json.loads((tmp_path / "config.json").read_text())
     del meta["config"]["terminal_scale"]
     (tmp_path / "config.json").write_text(json.dumps(meta))
