@@ -25,11 +25,11 @@ from .config import Config
 from .dqn import DQN, linear_epsilon
 from .envs import CHECKPOINTABLE_ENVS, make_env, success_of
 from .msr import MSRTransform
-from .records import atomic_write_bytes, frame, write_records
+from .records import atomic_write_bytes, frame, remove_temporaries, write_records
 from .replay import ReplayBuffer
 from .rng import AgentRandom
 
-__all__ = ["Trainer", "train", "torch_settings"]
+__all__ = ["Trainer", "train", "torch_settings", "check_memory", "memory_needed", "read_run_config"]
 
 
 class Trainer:
@@ -48,6 +48,8 @@ class Trainer:
         self.env = make_env(c.env, n, c.env_kwargs)
         self.obs_dim = int(np.prod(self.env.single_observation_space.shape))
         self.n_actions = int(self.env.single_action_space.n)
+        check_memory(c, n, self.obs_dim, self.n_actions)
+        self.resumed_episodes = 0  # the slowest agent's episodes when the run (re)started: load_checkpoint sets it
         self.dqn = DQN.from_config(c, seeds, self.obs_dim, self.n_actions)
         self.msr = MSRTransform([s["msr"] for s in self.specs], [s["eta"] for s in self.specs], c.sigma)
         self.buffer = ReplayBuffer(n, c.buffer_size, self.obs_dim)
@@ -191,6 +193,30 @@ class Trainer:
         return self.table()
 
 
+def memory_needed(config: Config, n_agents: int, obs_dim: int, n_actions: int) -> int:
+    """Bytes a run's networks and replay buffers take (a lower bound): online and target weights,
+    their gradients and Adam's two moments (5 copies of float32 weights), and the preallocated
+    buffer (two float32 observations, an int64 action, three float32 per transition)."""
+    sizes = (obs_dim, *config.hidden, n_actions)
+    weights = sum((a + 1) * b for a, b in zip(sizes, sizes[1:])) + (config.hidden[-1] + 1)  # + a dueling head
+    per_transition = 2 * obs_dim * 4 + 8 + 3 * 4
+    return n_agents * (5 * 4 * weights + config.buffer_size * per_transition)
+
+
+def check_memory(config: Config, n_agents: int, obs_dim: int, n_actions: int) -> None:
+    """A clear error before any allocation when the run cannot fit this machine's memory (instead
+    of a MemoryError, or the kernel's OOM killer, after minutes of set-up)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+        return
+    need = memory_needed(config, n_agents, obs_dim, n_actions)
+    if need > total:
+        raise ValueError(f"the run needs at least {need / 2**30:.1f} GiB for {n_agents} agents' networks and "
+                         f"replay buffers, more than this machine's {total / 2**30:.1f} GiB: use fewer seeds or "
+                         f"a smaller hidden or buffer_size")
+
+
 def _float32(obs: np.ndarray) -> np.ndarray:
     """Observations as the float32 the networks take (a no-op for our envs and LunarLander)."""
     return obs if obs.dtype == np.float32 else obs.astype(np.float32)
@@ -224,10 +250,14 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     continues from `checkpoint.pt` if there is one; a finished run is not retrained.
     With `model_dir`, each agent's final Q-network is saved there (`save_models`).
     """
-    from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models, saved_config
+    from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models
     from .evaluate import write_evals
 
+    if out_dir is not None and not str(out_dir).strip():
+        raise ValueError("out_dir must name a folder, got an empty path (use '.' for the current folder)")
     if model_dir is not None:
+        if not str(model_dir).strip():
+            raise ValueError("model_dir must name a folder, got an empty path")
         check_writable(Path(model_dir))
     if out_dir is None:
         trainer = Trainer(config)
@@ -242,18 +272,22 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     if config.checkpoint_every and config.env not in CHECKPOINTABLE_ENVS:
         raise ValueError(f"checkpoint_every must be 0 for env {config.env!r}: its live Gymnasium envs "
                          f"cannot be checkpointed (checkpoints work for {sorted(CHECKPOINTABLE_ENVS)})")
+    remove_temporaries(out, [ckpt.name, records_path.name, config_path.name, "evals.csv.gz"])
+    if model_dir is not None:
+        remove_temporaries(model_dir, [f"{s['agent']}.pt" for s in config.agents()])
     if config_path.exists():
-        old = json.loads(config_path.read_text())
+        old = read_run_config(config_path)
         meta["command"] = old.get("command") or command
         if not resume:
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")
-        if saved_config(old["config"], config_path) != saved_config(dataclasses.asdict(config), config_path):
-            raise ValueError(f"out_dir {str(out)!r} holds a run with another config; resume with the same "
-                             f"arguments, or choose another out_dir")
-        if old.get("complete") and records_path.exists():
-            from .records import read_records
-            return read_records(records_path)
+        check_same_config(old["config"], config, config_path)
+        if old["complete"] and records_path.exists():
+            table = _completed_table(records_path, config)
+            if model_dir is None or _models_saved(config, model_dir):
+                return table
+            # the models of a completed run are missing (a full disk, or --save-model added): the
+            # run is deterministic, so it is retrained (from its checkpoint if one is left) to save them
     trainer = load_checkpoint(ckpt, config) if resume and ckpt.exists() else Trainer(config)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": False}, indent=2).encode())
 
@@ -263,13 +297,76 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
             write_evals(out / "evals.csv.gz", t.evals())
 
     def checkpoint(t: Trainer):
-        save_checkpoint(t, ckpt)
+        # The tables first: if the disk fills, the last complete checkpoint is left as it was.
         write_tables(t, t.table())
+        save_checkpoint(t, ckpt)
 
     table = trainer.run(callbacks, progress, checkpoint)
-    if model_dir is not None:
-        save_models(trainer, model_dir)
+    # The results first (records, evaluations, then config.json saying they are complete), then
+    # what is optional (the models): a full disk while saving the models loses no result.
     write_tables(trainer, table)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": True}, indent=2).encode())
+    if model_dir is not None:
+        save_models(trainer, model_dir)
     ckpt.unlink(missing_ok=True)
     return table
+
+
+def read_run_config(path: Path) -> dict:
+    """A run's config.json as a dict with `config` (a dict), `command` and `complete` (a bool); one
+    clear line naming the file when it is not one (empty, truncated, `{}`, `[]`, a wrong type)."""
+    fix = "restore it, or start afresh in another out_dir (or delete the folder)"
+    try:
+        old = json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not a readable run config ({e}); {fix}") from None
+    if not (isinstance(old, dict) and isinstance(old.get("config"), dict)):
+        raise ValueError(f"{path} is not a run config (a JSON object with a 'config' object); {fix}")
+    if not isinstance(old.get("complete", False), bool) or not isinstance(old.get("command") or "", str):
+        raise ValueError(f"{path} is not a run config: 'complete' must be true or false and 'command' a string; "
+                         f"{fix}")
+    return {**old, "complete": old.get("complete", False)}
+
+
+IGNORED_ON_RESUME = ("threads",)
+"""Config fields a run may resume with another value of: they do not change its results."""
+
+
+def check_same_config(saved: dict, config: Config, where: Path) -> None:
+    """A clear error, naming the fields that differ, unless `saved` (a config.json's or a
+    checkpoint's config) is `config` up to `IGNORED_ON_RESUME`."""
+    from .checkpoints import saved_config
+
+    old, new = saved_config(saved, where), saved_config(dataclasses.asdict(config), where)
+    differ = [k for k in new if k not in IGNORED_ON_RESUME and old.get(k) != new[k]]
+    if differ:
+        detail = ", ".join(f"{k}: saved {old.get(k)!r}, given {new[k]!r}" for k in differ)
+        raise ValueError(f"{where} holds a run with another config ({detail}); resume with the same arguments, "
+                         f"or choose another out_dir")
+
+
+def _completed_table(path: Path, config: Config):
+    """The record table of a completed run, verified before it is trusted: every agent of the
+    config with episodes 1..N, in order (a table cut short, or of another run, is an error)."""
+    from .records import read_records
+
+    fix = "delete it and rerun the same command with --resume to remake it"
+    try:
+        table = read_records(path)
+    except ValueError as e:
+        raise ValueError(f"{e}; {fix}") from None
+    agents, n = [s["agent"] for s in config.agents()], config.episodes
+    expected_agent = np.repeat(agents, n)
+    expected_episode = np.tile(np.arange(1, n + 1), len(agents))
+    if len(table) != len(expected_agent):
+        raise ValueError(f"{path} holds {len(table)} rows, but the completed run has {len(agents)} agents x {n} "
+                         f"episodes = {len(expected_agent)}; {fix}")
+    if not (np.array_equal(table["agent"].to_numpy(dtype=str), expected_agent)
+            and np.array_equal(table["episode"].to_numpy(), expected_episode)):
+        raise ValueError(f"{path} does not hold the completed run's agents {agents} with episodes 1-{n} in order; "
+                         f"{fix}")
+    return table
+
+
+def _models_saved(config: Config, model_dir) -> bool:
+    return all((Path(model_dir) / f"{s['agent']}.pt").is_file() for s in config.agents())
