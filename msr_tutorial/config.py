@@ -110,8 +110,10 @@ class Config:
         checks.choice(self.algo, "algo", ALGOS)
         checks.choice(self.loss, "loss", ("mse", "huber"))
         checks.choice(self.update, "update", UPDATES)
+        # Each check returns the value in its plain Python type, kept: a numpy int32 that passes here
+        # would otherwise fail later (config.json cannot hold it).
         for name in ("msr", "baseline", "fused_adam"):
-            checks.flag(getattr(self, name), name)
+            setattr(self, name, checks.flag(getattr(self, name), name))
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds must be a non-empty list of distinct integers >= 0, got {self.seeds!r}")
         for s in self.seeds:
@@ -130,15 +132,15 @@ class Config:
                           ("target_update_interval", 1), ("threads", 1), ("learning_starts", 0),
                           ("eps_decay_steps", 0), ("checkpoint_every", 0), ("eval_every", 0),
                           ("eval_episodes", 1)):
-            checks.count(getattr(self, name), name, low)
+            setattr(self, name, checks.count(getattr(self, name), name, low))
         if self.batch_size > min(self.buffer_size, 2**20):
             raise ValueError(f"batch_size must be at most buffer_size (and 2**20), got {self.batch_size!r}")
         for name in ("sigma", "lr", "terminal_scale"):
-            checks.real(getattr(self, name), name, 0, low_open=True)
+            setattr(self, name, checks.real(getattr(self, name), name, 0, low_open=True))
         for name in ("gamma", "eps_start", "eps_end"):
-            checks.real(getattr(self, name), name, 0, 1)
+            setattr(self, name, checks.real(getattr(self, name), name, 0, 1))
         if self.max_grad_norm is not None:
-            checks.real(self.max_grad_norm, "max_grad_norm", 0, low_open=True)
+            self.max_grad_norm = checks.real(self.max_grad_norm, "max_grad_norm", 0, low_open=True)
 
     @classmethod
     def for_env(cls, env: str = "maze", **overrides) -> Config:

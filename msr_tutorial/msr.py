@@ -28,11 +28,19 @@ MAX_GAIN = np.pi / 2 - 1
 
 def _check_positive(value, name: str) -> np.ndarray:
     """`value` (a number or an array of them, no bools) as float64, every element finite and > 0."""
-    is_bool = np.asarray(value).dtype == np.bool_
-    arr = np.asarray(value, dtype=np.float64)
-    if is_bool or not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
+    arr = _numbers(value, name, f"finite and > 0 (allowed range: 0 < {name} < inf)")
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
         raise ValueError(f"{name} must be finite and > 0 (allowed range: 0 < {name} < inf), got {value!r}")
     return arr
+
+
+def _numbers(value, name: str, what: str = "a number or an array of numbers") -> np.ndarray:
+    """`value` as float64: numbers only. A string ("10") or a bool is refused, not converted:
+    `np.asarray("10", dtype=float)` would quietly parse it."""
+    kind = np.asarray(value).dtype.kind
+    if kind not in "iuf":
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return np.asarray(value, dtype=np.float64)
 
 
 def magnify(x, eta):
@@ -42,7 +50,7 @@ def magnify(x, eta):
     and arrays; η must be finite and > 0.
     """
     eta = _check_positive(eta, "eta")
-    out = np.arctan(np.asarray(x, dtype=np.float64) * (np.pi / 2) / eta)
+    out = np.arctan(_numbers(x, "x") * (np.pi / 2) / eta)
     return out.item() if out.ndim == 0 else out
 
 
@@ -84,8 +92,8 @@ def msr_reward(r_t, r_prev, eta, sigma: float = 1e-8, *, return_mask: bool = Fal
     """
     eta_arr = _check_positive(eta, "eta")
     sigma_arr = _check_positive(sigma, "sigma")
-    r_t_arr = np.asarray(r_t, dtype=np.float64)
-    r_prev_arr = np.asarray(r_prev, dtype=np.float64)
+    r_t_arr = _numbers(r_t, "r_t")
+    r_prev_arr = _numbers(r_prev, "r_prev")
     if not np.all(np.isfinite(r_t_arr)):
         raise ValueError(f"r_t must be finite (NaN and ±inf are not rewards), got {r_t!r}")
     if np.any(np.isinf(r_prev_arr)):
