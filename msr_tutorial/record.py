@@ -23,7 +23,10 @@ under a temporary name and renamed when complete. `rollouts_from_recording` read
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +43,7 @@ from .scenes import (
 )
 
 __all__ = ["Recorder", "log_training", "log_static", "log_rollout", "make_blueprint", "record_model",
-           "check_recording_path", "read_recording", "rollouts_from_recording", "show"]
+           "check_recording_path", "check_recording_file", "read_recording", "rollouts_from_recording", "show"]
 
 RAW, MSR_COLOR, MARK = [31, 119, 180], [255, 127, 14], [214, 39, 40]
 SCALARS = {  # entity under agents/<agent>/ → record table column (or derived)
@@ -148,20 +151,94 @@ def check_recording_path(path: str | os.PathLike) -> Path:
     return path
 
 
+RRD_HEADER, RRD_FOOTER = b"RRF2", b"RRF2FOOT"
+"""How an .rrd file of rerun 0.41 begins, and the marker of its footer (written last, at disconnect)."""
+
+
+def check_recording_file(path: str | os.PathLike, complete: bool = False) -> Path:
+    """`path` if it is a readable rerun recording (it begins with the .rrd header, and with
+    `complete`, it ends with the footer rerun writes last); else one clear error naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no recording at {path}")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(RRD_HEADER))
+            f.seek(max(0, path.stat().st_size - 16))
+            tail = f.read()
+    except OSError as e:
+        raise ValueError(f"the recording {path} cannot be read: {e.strerror or e}") from None
+    if head != RRD_HEADER:
+        raise ValueError(f"{path} is not a rerun recording (.rrd): it does not begin with the .rrd header; "
+                         f"remake it (see README, 'How data/ was made')")
+    if complete and RRD_FOOTER not in tail:
+        raise ValueError(f"the recording {path} is incomplete (no .rrd footer: cut short, e.g. by a full disk)")
+    return path
+
+
 class _RecordingFile:
-    """A recording stream written to `path` through a temporary file, renamed on `close()`,
-    so an interrupted run never leaves a half-written .rrd under the final name."""
+    """A recording stream written to `path` through a temporary file, renamed on `close()` only
+    after rerun has flushed it and it reads back whole (header and footer), so an interrupted run
+    or a full disk never leaves a half-written .rrd under the final name. `discard()` removes the
+    temporary file (on errors and Ctrl-C); a stale one from a killed process is replaced on the next
+    start."""
 
     def __init__(self, path: str | os.PathLike, blueprint):
         self.path = check_recording_path(path)
         self.tmp = self.path.with_name(f".{self.path.name}.partial")
+        self.tmp.unlink(missing_ok=True)
         self.rec = import_rerun().RecordingStream("msr_tutorial")
         self.rec.save(self.tmp, default_blueprint=blueprint)
 
     def close(self) -> Path:
-        self.rec.disconnect()
+        try:
+            self.rec.flush()  # raises where rerun's file writer failed (a full disk)
+            self.rec.disconnect()
+            check_recording_file(self.tmp, complete=True)
+        except (RuntimeError, ValueError, FileNotFoundError):
+            with contextlib.suppress(Exception):
+                self.rec.disconnect()
+            self.tmp.unlink(missing_ok=True)
+            raise OSError(errno.EIO, "the recording was not completely written (a full disk?)", str(self.path)) \
+                from None
         os.replace(self.tmp, self.path)
         return self.path
+
+    def discard(self) -> None:
+        with contextlib.suppress(Exception):
+            self.rec.disconnect()
+        self.tmp.unlink(missing_ok=True)
+
+
+def _plain(value):
+    """A rollout's data as tensors and plain containers (a stage file is read weights-only)."""
+    import torch
+
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _numpy(value):
+    import torch
+
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _numpy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_numpy(v) for v in value]
+    return value
+
+
+_ROLLOUT_FIELDS = ("agent", "episode", "positions", "actions", "raw_rewards", "q_values", "eta", "success", "scene")
+STAGES_FORMAT = "msr_tutorial.rollouts/1"
 
 
 class Recorder:
@@ -182,6 +259,9 @@ class Recorder:
         self.frame_every = checks.count(frame_every, "frame_every")
         self.file = self.trainer = self.scene = None  # opened at the first callback, when the agents are known
         self.frame, self.next_stage, self.last_stage = 0, every, None
+        # Each stage's rollouts are also kept in a file of their own until the recording is written,
+        # so that a run resumed from a checkpoint still records the stages from before the interruption.
+        self.stages = self.path.with_name(f".{self.path.name}.stages")
 
     def __call__(self, trainer, rows) -> None:
         if self.file is None:
@@ -205,7 +285,33 @@ class Recorder:
         for i in self.agents:
             log_static(self.file.rec, self.scene, specs[i]["agent"], specs[i]["msr"],
                        specs[i]["eta"] if specs[i]["msr"] else c.eta[0])
-        self.next_stage = (int(trainer.episode_count.min()) // self.every + 1) * self.every
+        start = getattr(trainer, "resumed_episodes", 0)  # 0, or the checkpoint's slowest agent's episodes
+        self._replay_saved_stages(start)
+        # The first stage after the (re)start: counted from the checkpoint, not from the first
+        # callback's count, which may already stand on a stage that is still to be taken.
+        self.next_stage = (start // self.every + 1) * self.every
+
+    def _replay_saved_stages(self, upto: int) -> None:
+        """Log the rollouts saved before a resume (the stages up to the checkpoint's, `upto`);
+        stage files beyond it (taken after the checkpoint, before the kill) are dropped: the
+        resumed run takes those stages again."""
+        from .checkpoints import read_checked
+
+        if upto == 0:
+            shutil.rmtree(self.stages, ignore_errors=True)
+        self.stages.mkdir(exist_ok=True)
+        for f in sorted(self.stages.glob("stage_*.pt")):
+            stage = int(f.stem.split("_")[1])
+            if stage > upto:
+                f.unlink()
+                continue
+            state = read_checked(f, "saved rollouts", f"delete {self.stages} and the run's checkpoint.pt, and rerun")
+            if not (isinstance(state, dict) and state.get("format") == STAGES_FORMAT):
+                raise ValueError(f"{f} does not hold rollouts of this version; delete {self.stages} and the run's "
+                                 f"checkpoint.pt, and rerun")
+            for fields in _numpy(state["rollouts"]):
+                self.frame = log_rollout(self.file.rec, Rollout(**fields), self.frame, self.scene)
+            self.last_stage = stage
 
     def snapshot(self) -> list[Rollout]:
         """A greedy rollout of each recorded agent with its current network."""
@@ -216,6 +322,10 @@ class Recorder:
         rollouts = self.scene.rollouts(t.dqn, self.agents, [s["agent"] for s in specs], etas, seed=stage, stage=stage)
         for r in rollouts:
             self.frame = log_rollout(self.file.rec, r, self.frame, self.scene)
+        from .checkpoints import write_checked
+
+        write_checked(self.stages / f"stage_{stage:09d}.pt", {"format": STAGES_FORMAT, "rollouts": [
+            {k: _plain(getattr(r, k)) for k in _ROLLOUT_FIELDS} for r in rollouts]})
         self.last_stage = stage
         return rollouts
 
@@ -227,7 +337,17 @@ class Recorder:
         if self.last_stage != int(self.trainer.episode_count.min()):
             self.snapshot()
         log_training(self.file.rec, table)
-        return self.file.close()
+        path = self.file.close()
+        shutil.rmtree(self.stages, ignore_errors=True)
+        return path
+
+    def discard(self) -> None:
+        """The run failed or was interrupted: remove the partial file. The saved stages stay for a
+        resume, unless the run has no checkpoints to resume from."""
+        if self.file is not None:
+            self.file.discard()
+        if self.trainer is None or not self.trainer.config.checkpoint_every:
+            shutil.rmtree(self.stages, ignore_errors=True)
 
 
 def record_model(model_path: str | os.PathLike, out: str | os.PathLike, episodes: int = 5, seed: int = 0,
@@ -247,12 +367,16 @@ def record_model(model_path: str | os.PathLike, out: str | os.PathLike, episodes
     scene = scene_for(config.env, config.env_kwargs, frame_every)
     eta = spec["eta"] if spec["msr"] else config.eta[0]
     file = _RecordingFile(out, make_blueprint(spec["agent"], env=config.env, env_kwargs=config.env_kwargs))
-    log_static(file.rec, scene, spec["agent"], spec["msr"], eta)
-    frame = 0
-    for k in range(episodes):
-        (r,) = scene.rollouts(dqn, [0], [spec["agent"]], [eta], seed=seed + k, stage=k)
-        frame = log_rollout(file.rec, r, frame, scene)
-    return file.close()
+    try:
+        log_static(file.rec, scene, spec["agent"], spec["msr"], eta)
+        frame = 0
+        for k in range(episodes):
+            (r,) = scene.rollouts(dqn, [0], [spec["agent"]], [eta], seed=seed + k, stage=k)
+            frame = log_rollout(file.rec, r, frame, scene)
+        return file.close()
+    except BaseException:
+        file.discard()
+        raise
 
 
 def read_recording(path: str | os.PathLike) -> dict[str, list]:
