@@ -1,15 +1,18 @@
 """Command line: `python -m msr_tutorial train ...` (see `--help`).
 
-Every `Config` field is a flag, with its docstring as the help text. Bad arguments print a
-one-line message and exit with status 2.
+Every `Config` field is a flag, with its docstring as the help text. Bad arguments, damaged
+files and a full disk print a one-line message and exit with status 2; Ctrl-C (exit 130) and
+SIGTERM (exit 143) print a line that fits the command (what was kept, how to go on).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import shlex
+import signal
 import sys
 
 from .config import PRESETS, Config, field_docs
@@ -129,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("replay", help="open a recording in the rerun viewer")
     v.add_argument("file", metavar="FILE.rrd", help="a recording (.rrd)")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead of the desktop one")
+    v.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="with --web: the address the viewer's servers listen on (default: 127.0.0.1, this machine "
+                        "only; 0.0.0.0 lets anyone on the network connect)")
     return parser
 
 
@@ -144,16 +150,40 @@ def _train(args: dict, argv) -> int:
         check_scene_env(config.env)  # before any training: no scene, no recording
         recorder = Recorder(record, every=every, frame_every=frame_every)
         callbacks.append(recorder)
+    if not out.strip():
+        raise ValueError("--out must name a folder, got an empty path (use . for the current folder)")
     model_dir = None if save_model is None else (save_model or f"{out}/models")
-    table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
-                  command="python -m msr_tutorial " + shlex.join(argv))
+    saved_before = set() if model_dir is None else _model_files(model_dir, config)
+    try:
+        table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
+                      command="python -m msr_tutorial " + shlex.join(argv))
+    except BaseException:
+        if recorder is not None:
+            recorder.discard()
+        raise
     print(f"wrote {len(table['agent'])} rows for {len(set(table['agent']))} agents to {out}/records.csv")
+    if model_dir is not None:
+        saved = _model_files(model_dir, config)
+        if len(saved) < len(config.agents()):  # cannot happen (train saves them or raises): say so if it does
+            raise ValueError(f"only {len(saved)} of {len(config.agents())} models are in {model_dir}/")
+        print(f"saved {len(saved)} models to {model_dir}/" if saved != saved_before
+              else f"the run was already complete: its models are in {model_dir}/")
     if recorder is not None:
         path = recorder.close(table)
         print(f"wrote {path}" if path else "the run was already complete: no recording written")
-    if model_dir is not None:
-        print(f"saved models to {model_dir}/")
     return 0
+
+
+def _model_files(model_dir, config) -> set:
+    """The model files of `config`'s agents in `model_dir` with their modification times."""
+    from pathlib import Path
+
+    found = set()
+    for s in config.agents():
+        p = Path(model_dir) / f"{s['agent']}.pt"
+        if p.is_file():
+            found.add((p.name, p.stat().st_mtime_ns))
+    return found
 
 
 def _record(args: dict) -> int:
@@ -172,11 +202,30 @@ def _replay(args: dict) -> int:
     import subprocess
     from pathlib import Path
 
+    from .record import check_recording_file
+
     path = Path(args["file"])
-    if not path.is_file():
-        raise FileNotFoundError(f"no recording at {path}")
-    cmd = [sys.executable, "-m", "rerun", *(["--serve-web"] if args["web"] else []), str(path)]
+    check_recording_file(path)
+    web = ["--serve-web", "--bind", args["bind"]] if args["web"] else []
+    cmd = [sys.executable, "-m", "rerun", *web, str(path)]
     return subprocess.call(cmd)
+
+
+INTERRUPTED = {
+    "train": "continue with the same command plus --resume",
+    "study": "run the same command again: finished parts are kept and the interrupted part resumes",
+    "record": "no recording was written; run the same command again",
+    "replay": "the viewer was closed",
+}
+"""What an interrupted command tells its user, per command."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every cleanup (temporary files, partial recordings) runs."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def main(argv=None) -> int:
@@ -184,6 +233,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = vars(parser.parse_args(argv))
     command = args.pop("command")
+    with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         if command == "train":
             return _train(args, argv)
@@ -205,8 +256,16 @@ def main(argv=None) -> int:
         return _replay(args)
     except (ValueError, FileNotFoundError) as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
+    except OSError as e:  # a full disk, a quota, a read-only or vanished folder while writing a result
+        where = f" {e.filename}" if e.filename else ""
+        after = {"train": " plus --resume (the last checkpoint is kept)",
+                 "study": " (finished parts are kept)"}.get(command, "")
+        parser.exit(2, f"{parser.prog}: error: cannot write{where}: {e.strerror or e}; free space (or choose "
+                       f"another --out) and run the same command again{after}\n")
+    except Terminated:
+        parser.exit(143, f"\nterminated (SIGTERM); {INTERRUPTED[command]}\n")
     except KeyboardInterrupt:
-        parser.exit(130, "\ninterrupted; continue with the same command plus --resume\n")
+        parser.exit(130, f"\ninterrupted; {INTERRUPTED[command]}\n")
 
 
 if __name__ == "__main__":
