@@ -242,6 +242,8 @@ def main(argv=None) -> int:
             return _record(args)
         if command == "study":
             from .study import run_study
+            if args["out"] is not None and not args["out"].strip():
+                raise ValueError("--out must name a folder, got an empty path (leave it out for the default)")
             out = args["out"] or f"data/{args['name']}_study"
             parts = args["parts"].split(",") if args["parts"] else None
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],

@@ -32,7 +32,7 @@ from .config import Config
 from .dqn import DQN
 from .records import atomic_write_bytes
 
-__all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "ENVELOPE_FORMAT", "write_checked", "read_checked",
+__all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "ENVELOPE_FORMAT", "DamagedFile", "write_checked", "read_checked",
            "save_checkpoint", "load_checkpoint", "save_models", "load_model",
            "saved_config", "check_writable"]
 
@@ -75,11 +75,14 @@ def read_checked(path: str | os.PathLike, what: str, fix: str, legacy: bool = Fa
     `legacy`: also accept a bare (unchecked) state of an earlier version, returned as it is.
     """
     path = Path(path)
+    if path.is_file() and path.stat().st_size == 0:
+        raise DamagedFile(f"the {what} {path} is empty (a write cut short?); {fix}")
     try:
         outer = torch.load(path, weights_only=True)
-    except Exception as e:  # empty, truncated, random bytes, or a pickle holding more than tensors
-        lines = str(e).strip().splitlines() or [type(e).__name__]
-        raise DamagedFile(f"the {what} {path} cannot be read ({type(e).__name__}: {lines[0][:200]}); {fix}") from None
+    except Exception as e:  # truncated, random bytes, or a pickle holding more than tensors
+        first = (str(e).strip().splitlines() or [""])[0].split(". ")[0][:160]  # torch's first sentence
+        raise DamagedFile(f"the {what} {path} cannot be read ({type(e).__name__}{': ' + first if first else ''}); "
+                          f"{fix}") from None
     if not (isinstance(outer, dict) and outer.get("format") == ENVELOPE_FORMAT):
         if legacy:
             return outer

@@ -222,6 +222,8 @@ def test_a_damaged_checkpoint_is_one_line_from_the_command_line(interrupted, dam
     data = {"empty": b"", "truncated": data[: len(data) // 2], "random": np.random.default_rng(0).bytes(5000),
             "flipped": data[:3000] + bytes(b ^ 0xFF for b in data[3000:3004]) + data[3004:]}[damage]
     ckpt.write_bytes(data)
+    with pytest.raises(ValueError, match="is empty" if damage == "empty" else "cannot be read|is damaged"):
+        load_checkpoint(ckpt, config)
     code, _, err = cli(["train", "--seeds", "0", "--episodes", "20", "--learning-starts", "50", "--buffer-size", "500",
                         "--eps-decay-steps", "300", "--hidden", "8", "--checkpoint-every", "50", "--no-progress",
                         "--out", ckpt.parent, "--resume"], capsys)
@@ -405,8 +407,9 @@ def test_replay_binds_localhost_and_checks_the_file(monkeypatch, tmp_path, capsy
 
 def test_out_and_resume_checks(done_run, capsys):
     args, out = done_run
-    code, _, err = cli(["train", *QUICK, "--out", ""], capsys)
-    one_line_error(code, err, "--out must name a folder")
+    for command in (["train", *QUICK], ["study", "uav"]):
+        code, _, err = cli([*command, "--out", ""], capsys)
+        one_line_error(code, err, "--out must name a folder")
     code, _, err = cli([*args, "--resume", "--gamma", "0.5"], capsys)
     one_line_error(code, err, "gamma: saved 0.9, given 0.5")
     assert cli([*args, "--resume", "--threads", "2"], capsys)[0] == 0
