@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import errno
 import json
 import shlex
 import signal
@@ -169,7 +170,7 @@ def _train(args: dict, argv) -> int:
         print(f"saved {len(saved)} models to {model_dir}/" if saved != saved_before
               else f"the run was already complete: its models are in {model_dir}/")
     if recorder is not None:
-        path = recorder.close(table)
+        path = recorder.close(table, config)
         print(f"wrote {path}" if path else "the run was already complete: no recording written")
     return 0
 
@@ -233,8 +234,18 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = vars(parser.parse_args(argv))
     command = args.pop("command")
+    old_handler = None
     with contextlib.suppress(ValueError):  # not the main thread: leave the handler alone
-        signal.signal(signal.SIGTERM, _on_sigterm)
+        old_handler = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _run(parser, command, args, argv)
+    finally:
+        if old_handler is not None:  # main() may run inside another program (tests, a notebook)
+            signal.signal(signal.SIGTERM, old_handler)
+
+
+def _run(parser, command: str, args: dict, argv) -> int:
+    """`command` with its `args`; every error a user can meet as one line and an exit status."""
     try:
         if command == "train":
             return _train(args, argv)
@@ -258,12 +269,16 @@ def main(argv=None) -> int:
         return _replay(args)
     except (ValueError, FileNotFoundError) as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
-    except OSError as e:  # a full disk, a quota, a read-only or vanished folder while writing a result
+    except OSError as e:  # a full disk or quota, a read-only folder, a file without permissions
         where = f" {e.filename}" if e.filename else ""
         after = {"train": " plus --resume (the last checkpoint is kept)",
                  "study": " (finished parts are kept)"}.get(command, "")
-        parser.exit(2, f"{parser.prog}: error: cannot write{where}: {e.strerror or e}; free space (or choose "
-                       f"another --out) and run the same command again{after}\n")
+        if e.errno in (errno.ENOSPC, errno.EDQUOT) or e.errno == errno.EIO:
+            fix, what = "free space (or choose another --out)", f"cannot write{where}"
+        else:
+            fix, what = "check the path and its permissions", f"cannot use{where}"
+        parser.exit(2, f"{parser.prog}: error: {what}: {e.strerror or e}; {fix} and run the same command "
+                       f"again{after}\n")
     except Terminated:
         parser.exit(143, f"\nterminated (SIGTERM); {INTERRUPTED[command]}\n")
     except KeyboardInterrupt:

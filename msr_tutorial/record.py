@@ -271,9 +271,16 @@ class Recorder:
             self.next_stage += self.every
 
     def _start(self, trainer) -> None:
-        c = trainer.config
+        self.trainer = trainer
+        start = getattr(trainer, "resumed_episodes", 0)  # 0, or the checkpoint's slowest agent's episodes
+        self._open(trainer.config, trainer.specs, start)
+        # The first stage after the (re)start: counted from the checkpoint, not from the first
+        # callback's count, which may already stand on a stage that is still to be taken.
+        self.next_stage = (start // self.every + 1) * self.every
+
+    def _open(self, c, specs, upto: int) -> None:
+        """Open the file, log the static parts and the stages saved up to `upto` episodes."""
         self.scene = scene_for(c.env, c.env_kwargs, self.frame_every)
-        self.trainer, specs = trainer, trainer.specs
         if self.agents is None:
             first = {}
             for i, s in enumerate(specs):
@@ -285,11 +292,7 @@ class Recorder:
         for i in self.agents:
             log_static(self.file.rec, self.scene, specs[i]["agent"], specs[i]["msr"],
                        specs[i]["eta"] if specs[i]["msr"] else c.eta[0])
-        start = getattr(trainer, "resumed_episodes", 0)  # 0, or the checkpoint's slowest agent's episodes
-        self._replay_saved_stages(start)
-        # The first stage after the (re)start: counted from the checkpoint, not from the first
-        # callback's count, which may already stand on a stage that is still to be taken.
-        self.next_stage = (start // self.every + 1) * self.every
+        self._replay_saved_stages(upto)
 
     def _replay_saved_stages(self, upto: int) -> None:
         """Log the rollouts saved before a resume (the stages up to the checkpoint's, `upto`);
@@ -329,12 +332,17 @@ class Recorder:
         self.last_stage = stage
         return rollouts
 
-    def close(self, table) -> Path | None:
+    def close(self, table, config=None) -> Path | None:
         """Final rollouts and the training scalars; the file then appears under its name.
-        Returns None when no training step ran (a finished run resumed)."""
+
+        When no training step ran (a finished run resumed) the recording is made from the stages
+        saved beside it, if a failed write (a full disk) left them and `config` (the run's) is
+        given; else returns None."""
         if self.file is None:
-            return None
-        if self.last_stage != int(self.trainer.episode_count.min()):
+            if config is None or not list(self.stages.glob("stage_*.pt")):
+                return None
+            self._open(config, config.agents(), upto=2**62)
+        elif self.last_stage != int(self.trainer.episode_count.min()):
             self.snapshot()
         log_training(self.file.rec, table)
         path = self.file.close()

@@ -161,6 +161,25 @@ def test_a_recording_cut_short_is_not_renamed_into_place(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_training_recording_lost_to_a_full_disk_is_remade_by_resume(tmp_path, monkeypatch, capsys):
+    from msr_tutorial import record
+
+    args = ["train", "--seeds", "0", "--msr", *QUICK, "--episodes", "10", "--record-every", "5",
+            "--record", tmp_path / "r.rrd", "--out", tmp_path / "r"]
+
+    def cut_short(path, complete=False):
+        raise ValueError("no footer")
+
+    monkeypatch.setattr(record, "check_recording_file", cut_short)
+    code, _, err = cli(args, capsys)
+    one_line_error(code, err, "r.rrd", "not completely written", "--resume")
+    assert not (tmp_path / "r.rrd").exists() and len(read_records(tmp_path / "r" / "records.csv")) == 10
+    monkeypatch.undo()
+    code, out, _ = cli([*args, "--resume"], capsys)
+    assert code == 0 and f"wrote {tmp_path / 'r.rrd'}" in out
+    assert [r["episode"] for r in rollouts_from_recording(tmp_path / "r.rrd", "dqn_msr2_s0")] == [5, 10]
+
+
 # 3. --record with --resume keeps the rollouts from before the interruption ---------------------------------------
 
 
