@@ -214,7 +214,8 @@ def _replay(args: dict) -> int:
 
 INTERRUPTED = {
     "train": "continue with the same command plus --resume",
-    "study": "run the same command again: finished parts are kept and the interrupted part resumes",
+    "study": "run the same command again: finished parts are kept, the interrupted one resumes from its checkpoint "
+             "(a part without checkpoints, such as lunar, starts again)",
     "record": "no recording was written; run the same command again",
     "replay": "the viewer was closed",
 }
