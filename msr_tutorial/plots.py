@@ -69,6 +69,9 @@ def plot_eval_curves(evals: pd.DataFrame, column: str = "success_rate", ax=None,
         low, high = bootstrap_ci(vals.T, n_boot=n_boot, seed=seed)
         line, = ax.plot(steps, vals.mean(axis=1), label=f"{label} ({vals.shape[1]} seeds)")
         ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
     ax.set_xlabel("global step")
     ax.set_ylabel(ylabel or "greedy " + column.replace("_", " "))
     ax.legend()
