@@ -209,7 +209,16 @@ def _replay(args: dict) -> int:
     check_recording_file(path)
     web = ["--serve-web", "--bind", args["bind"]] if args["web"] else []
     cmd = [sys.executable, "-m", "rerun", *web, str(path)]
-    return subprocess.call(cmd)
+    viewer = subprocess.Popen(cmd)
+    try:
+        return viewer.wait()
+    finally:  # Ctrl-C or SIGTERM here: close the viewer too, so no server is left listening
+        if viewer.poll() is None:
+            viewer.terminate()
+            try:
+                viewer.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                viewer.kill()
 
 
 INTERRUPTED = {

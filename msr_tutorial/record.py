@@ -148,6 +148,9 @@ def check_recording_path(path: str | os.PathLike) -> Path:
         raise ValueError(f"a recording path must end in .rrd, got {str(path)!r}")
     if not path.parent.is_dir() or not os.access(path.parent, os.W_OK):
         raise ValueError(f"cannot write the recording {str(path)!r}: its folder is missing or not writable")
+    if path.is_dir():
+        raise ValueError(f"cannot write the recording {str(path)!r}: it is a directory; give a file name "
+                         f"ending in .rrd")
     return path
 
 
@@ -188,7 +191,13 @@ class _RecordingFile:
         self.tmp = self.path.with_name(f".{self.path.name}.partial")
         self.tmp.unlink(missing_ok=True)
         self.rec = import_rerun().RecordingStream("msr_tutorial")
-        self.rec.save(self.tmp, default_blueprint=blueprint)
+        try:
+            self.rec.save(self.tmp, default_blueprint=blueprint)
+        except RuntimeError as e:  # rerun's file writer: e.g. no space left for the first messages
+            self.discard()
+            code = errno.ENOSPC if "No space left" in str(e) else errno.EIO
+            raise OSError(code, f"the recording cannot be written ({str(e).splitlines()[0]})", str(self.path)) \
+                from None
 
     def close(self) -> Path:
         try:

@@ -47,7 +47,8 @@ __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "termin
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
-the `uav` preset's (fixed on plain DQN, 10 seeds × 1500 episodes: training E_c 1200–1300).
+the `uav` preset's (fixed on plain DQN, 10 seeds × 1500 episodes: training E_c 1203–1326; on
+the env with eq. 14's target term, 1244–1326).
 `long` was chosen on plain DQN alone (10 seeds × 5000 episodes, `data/uav_calibration/`), by a
 rule set before looking: the shortest candidate whose median training E_c lies in the paper's
 ≈ 3000–4500 episodes (leaving MSR room to be slower within 5000). 60 000 steps gave a median of

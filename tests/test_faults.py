@@ -373,6 +373,26 @@ def test_an_error_while_recording_leaves_no_partial_file(tmp_path, monkeypatch, 
     assert list(tmp_path.iterdir()) == []
 
 
+def test_rerun_failing_to_write_the_first_messages_is_one_line(tmp_path, monkeypatch, capsys):
+    """With no space at all, rerun's `save` itself fails (a RuntimeError from its file writer)."""
+    import rerun as rr
+
+    def no_space(self, *a, **k):
+        raise RuntimeError("Failed to encode LogMsg: Failed to write: No space left on device (os error 28)")
+
+    monkeypatch.setattr(rr.RecordingStream, "save", no_space)
+    code, _, err = cli(["record", "--model", MODEL, "--out", tmp_path / "u.rrd"], capsys)
+    one_line_error(code, err, "u.rrd")
+    assert "Traceback" not in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_directory_as_the_recording_is_refused_up_front(tmp_path, capsys):
+    (tmp_path / "d.rrd").mkdir()
+    code, _, err = cli(["record", "--model", MODEL, "--out", tmp_path / "d.rrd"], capsys)
+    one_line_error(code, err, "d.rrd", "is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.rrd"]
+
+
 def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "msr_tutorial", "train", "--seeds", "0", "--episodes", "100000",
@@ -399,7 +419,7 @@ def test_interrupted_study_and_replay_do_not_advise_resume(monkeypatch, tmp_path
     monkeypatch.setattr(study, "run_study", interrupted)
     code, _, err = cli(["study", "uav", "--out", tmp_path], capsys)
     assert code == 130 and "--resume" not in err and "run the same command again" in err
-    monkeypatch.setattr(subprocess, "call", interrupted)
+    monkeypatch.setattr(subprocess, "Popen", interrupted)
     code, _, err = cli(["replay", ROOT / "data/recordings/maze_dqn_msr.rrd"], capsys)
     assert code == 130 and "--resume" not in err
 
@@ -407,9 +427,38 @@ def test_interrupted_study_and_replay_do_not_advise_resume(monkeypatch, tmp_path
 # 11. replay --web listens on this machine only, unless told; replay checks the file ----------------------------
 
 
+class FakeViewer:
+    """Stands in for the `rerun` viewer process: records its command; `wait` may raise (Ctrl-C)."""
+
+    def __init__(self, calls, interrupt=False):
+        self.calls, self.interrupt, self.terminated = calls, interrupt, False
+
+    def __call__(self, cmd):
+        self.calls.append(cmd)
+        return self
+
+    def wait(self, timeout=None):
+        if self.interrupt and not self.terminated:
+            raise KeyboardInterrupt
+        return 0
+
+    def poll(self):
+        return 0 if self.terminated or not self.interrupt else None
+
+    def terminate(self):
+        self.terminated = True
+
+
+def test_an_interrupted_replay_closes_its_viewer(monkeypatch, capsys):
+    viewer = FakeViewer([], interrupt=True)
+    monkeypatch.setattr(subprocess, "Popen", viewer)
+    code, _, err = cli(["replay", "--web", ROOT / "data/recordings/maze_dqn_msr.rrd"], capsys)
+    assert code == 130 and "the viewer was closed" in err and viewer.terminated  # no server left listening
+
+
 def test_replay_binds_localhost_and_checks_the_file(monkeypatch, tmp_path, capsys):
     calls = []
-    monkeypatch.setattr(subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    monkeypatch.setattr(subprocess, "Popen", FakeViewer(calls))
     rrd = ROOT / "data/recordings/maze_dqn_msr.rrd"
     assert cli(["replay", "--web", rrd], capsys)[0] == 0
     assert calls[-1][-4:] == ["--serve-web", "--bind", "127.0.0.1", str(rrd)]

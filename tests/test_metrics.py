@@ -157,7 +157,8 @@ def test_prob_improves_pairs_by_seed_and_ranks_censored_last():
 
 
 def test_prob_improves_on_the_first_uav_study():
-    """The values notebook 04 printed for the version-1 study: P(MSR converges earlier), 10 seeds."""
+    """The values the retired notebook 04 printed for the version-1 study (a historical fixture):
+    P(MSR converges earlier), 10 seeds."""
     for algo, expected in (("dqn", 0.2), ("double", 0.4)):
         ec = V1_UAV[V1_UAV["algo"] == algo].set_index(["setting", "seed"])["E_c"]
         base, msr = ec.index.get_level_values("setting").unique()
