@@ -281,6 +281,8 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         check_same_config(old["config"], config, config_path)
         if old["complete"] and records_path.exists():
             table = _completed_table(records_path, config)
+            if config.eval_every:
+                _completed_evals(out / "evals.csv.gz")
             if model_dir is None or _models_saved(config, model_dir):
                 return table
             # the models of a completed run are missing (a full disk, or --save-model added): the
@@ -362,8 +364,43 @@ def _completed_table(path: Path, config: Config):
             and np.array_equal(table["episode"].to_numpy(), expected_episode)):
         raise ValueError(f"{path} does not hold the completed run's agents {agents} with episodes 1-{n} in order; "
                          f"{fix}")
+    bad = np.flatnonzero(table["steps"].to_numpy() < 1)
+    if bad.size:
+        raise ValueError(f"{path}: data row {bad[0] + 1} has steps {table['steps'].iloc[bad[0]]} (an episode has at "
+                         f"least one step); {fix}")
     return table
 
 
+def _completed_evals(path: Path) -> None:
+    """A completed run's evaluations during training must read back (a clear error if not)."""
+    from .evaluate import read_evals
+
+    try:
+        read_evals(path)
+    except (ValueError, FileNotFoundError) as e:
+        raise ValueError(f"{e}; delete the run's records.csv and rerun the same command with --resume to remake "
+                         f"both") from None
+
+
 def _models_saved(config: Config, model_dir) -> bool:
-    return all((Path(model_dir) / f"{s['agent']}.pt").is_file() for s in config.agents())
+    """Whether every agent's model file is in `model_dir` (False if one is missing: the caller
+    saves them); each one there is loaded and must be that agent's model of this config, else a
+    clear error naming it (a damaged file, or another run's)."""
+    from .checkpoints import load_model
+
+    fix = "delete it and rerun the same command with --resume to save it again"
+    complete = True
+    for spec in config.agents():
+        path = Path(model_dir) / f"{spec['agent']}.pt"
+        if not path.is_file():
+            complete = False
+            continue
+        try:
+            _, saved_spec, saved_config = load_model(path)
+            check_same_config(dataclasses.asdict(saved_config), config, path)
+        except ValueError as e:
+            raise ValueError(f"{str(e).split('; ')[0]}; {fix}") from None
+        if saved_spec.get("agent") != spec["agent"] or saved_spec.get("seed") != spec["seed"]:
+            raise ValueError(f"{path} holds the model of agent {saved_spec.get('agent')!r}, not "
+                             f"{spec['agent']!r}; {fix}")
+    return complete

@@ -331,6 +331,48 @@ def test_a_completed_run_verifies_its_table_before_trusting_it(done_run, edit, w
     assert cli([*args, "--resume"], capsys)[0] == 0 and len(read_records(out / "records.csv")) == 10
 
 
+def _negative_steps(lines):
+    fields = lines[5].split(",")
+    fields[7] = "-5"  # steps
+    return lines[:5] + [",".join(fields)] + lines[6:]
+
+
+def test_a_completed_run_refuses_impossible_values(done_run, capsys):
+    args, out = done_run
+    lines = (out / "records.csv").read_text().splitlines()
+    (out / "records.csv").write_text("\n".join(_negative_steps(lines)) + "\n")
+    code, _, err = cli([*args, "--resume"], capsys)
+    one_line_error(code, err, str(out / "records.csv"), "data row 5 has steps -5", "delete it and rerun")
+
+
+@pytest.mark.parametrize("damage", ["empty", "random", "other agent"])
+def test_a_completed_run_verifies_its_model_files(tmp_path, damage, capsys):
+    args = ["train", "--seeds", "0-1", *QUICK, "--out", tmp_path / "run", "--save-model"]
+    assert cli(args, capsys)[0] == 0
+    models = tmp_path / "run" / "models"
+    target = models / "dqn_s0.pt"
+    if damage == "empty":
+        target.write_bytes(b"")
+    elif damage == "random":
+        target.write_bytes(np.random.default_rng(0).bytes(5000))
+    else:
+        target.write_bytes((models / "dqn_s1.pt").read_bytes())
+    code, _, err = cli([*args, "--resume"], capsys)
+    one_line_error(code, err, str(target), "delete it and rerun")
+    target.unlink()  # the way forward works: the model is saved again
+    assert cli([*args, "--resume"], capsys)[0] == 0 and load_model(target)[1]["agent"] == "dqn_s0"
+
+
+def test_a_completed_run_verifies_its_evaluations(tmp_path, capsys):
+    args = ["train", "--seeds", "0-1", *QUICK, "--eval-every", "50", "--eval-episodes", "2", "--out", tmp_path]
+    assert cli(args, capsys)[0] == 0
+    evals = tmp_path / "evals.csv.gz"
+    import gzip
+    evals.write_bytes(gzip.decompress(evals.read_bytes()))  # plain text under a .gz name
+    code, _, err = cli([*args, "--resume"], capsys)
+    one_line_error(code, err, str(evals), "rerun the same command with --resume")
+
+
 def test_a_gz_name_with_plain_content(tmp_path):
     (tmp_path / "r.csv.gz").write_text(",".join(COLUMNS) + "\n")
     with pytest.raises(ValueError, match="r.csv.gz is not a complete gzip file"):
