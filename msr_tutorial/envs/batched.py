@@ -14,7 +14,21 @@ from gymnasium.vector.utils import batch_space
 
 from .. import checks
 
-__all__ = ["BatchedEnv"]
+__all__ = ["BatchedEnv", "vector_seeds"]
+
+
+def vector_seeds(seed, num_envs: int) -> list[int | None]:
+    """Gymnasium's vector seed semantics: None → [None] * n, an int s → [s, s + 1, ...], a list as is
+    (one seed or None per env); each seed checked."""
+    if seed is None:
+        return [None] * num_envs
+    if checks.is_int(seed):
+        return [checks.seed(seed) + i for i in range(num_envs)]
+    seeds = list(seed)
+    if len(seeds) != num_envs:
+        raise ValueError(f"seed must be None, an integer or a list of one per env ({num_envs}), "
+                         f"got {len(seeds)} seeds")
+    return [None if s is None else checks.seed(s, "seed") for s in seeds]
 
 
 class BatchedEnv(VectorEnv):
@@ -64,18 +78,6 @@ class BatchedEnv(VectorEnv):
     def _obs(self) -> np.ndarray:
         raise NotImplementedError
 
-    def _seeds(self, seed) -> list[int | None]:
-        """Gymnasium's vector seed semantics: None → [None] * n, an int s → [s, s + 1, ...], a list as is."""
-        if seed is None:
-            return [None] * self.num_envs
-        if checks.is_int(seed):
-            return [checks.seed(seed) + i for i in range(self.num_envs)]
-        seeds = list(seed)
-        if len(seeds) != self.num_envs:
-            raise ValueError(f"seed must be None, an integer or a list of one per env ({self.num_envs}), "
-                             f"got {len(seeds)} seeds")
-        return [None if s is None else checks.seed(s, "seed") for s in seeds]
-
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Start a new episode in every env, or with `options={"reset_mask": mask}` (numpy bool [n],
         at least one True) only in the masked ones.
@@ -94,7 +96,7 @@ class BatchedEnv(VectorEnv):
                   and mask.any()):
             raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},) "
                              f"with at least one True, got {mask!r}")
-        for i, s in enumerate(self._seeds(seed)):
+        for i, s in enumerate(vector_seeds(seed, self.num_envs)):
             if mask[i] and (s is not None or self._rngs[i] is None):  # as gymnasium.Env.reset / np_random
                 self._rngs[i], _ = seeding.np_random(s)
         for i in np.flatnonzero(mask):

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium.vector import VectorEnv, VectorWrapper
 
-from .. import checks
+from .batched import vector_seeds
 
 __all__ = ["ReplayableVectorEnv", "episode_seed"]
 
@@ -56,15 +56,7 @@ class ReplayableVectorEnv(VectorWrapper):
         options = dict(options or {})
         mask = options.get("reset_mask")
         mask = np.ones(self.num_envs, bool) if mask is None else mask
-        if seed is None:
-            given = [None] * self.num_envs
-        elif checks.is_int(seed):
-            given = [checks.seed(seed) + i for i in range(self.num_envs)]
-        else:
-            given = [None if s is None else checks.seed(s, "seed") for s in seed]
-            if len(given) != self.num_envs:
-                raise ValueError(f"seed must be None, an integer or a list of one per env ({self.num_envs}), "
-                                 f"got {len(given)} seeds")
+        given = vector_seeds(seed, self.num_envs)
         seeds: list[int | None] = [None] * self.num_envs
         for i in np.flatnonzero(mask):
             if given[i] is not None:
