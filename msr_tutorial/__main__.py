@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--schedule", default=None,
                     help="uav: the ε schedule, short (ε over 30000 steps, the default) or long (the paper's "
                          "E_c range for plain DQN); results go to OUT/<schedule>/<part>/")
+    st.add_argument("--seeds", type=parse_seeds, default=None,
+                    help="override every part's seeds, e.g. 0-1 for a small version or 5-9 for one chunk")
+    st.add_argument("--episodes", type=int, default=None, help="override every part's episodes per agent")
     st.add_argument("--eval-episodes", type=int, default=100,
                     help="greedy (ε = 0) evaluation episodes per trained agent, written to "
                          "OUT/<part>/greedy_eval.csv.gz (default: 100; 0: none)")
@@ -269,7 +272,8 @@ def _run(parser, command: str, args: dict, argv) -> int:
             parts = args["parts"].split(",") if args["parts"] else None
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
                                command="python -m msr_tutorial " + shlex.join(argv),
-                               eval_episodes=args["eval_episodes"], schedule=args["schedule"])
+                               eval_episodes=args["eval_episodes"], schedule=args["schedule"],
+                               seeds=args["seeds"], episodes=args["episodes"])
             from .study import SCHEDULES
             if args["name"] in SCHEDULES:
                 out = f"{out}/{args['schedule'] or next(iter(SCHEDULES[args['name']]))}"

@@ -160,12 +160,12 @@ PRESETS: dict[str, dict] = {
     # 1000 steps per episode (LunarLander-v3's own limit). The paper gives no network or target
     # period; ours, chosen before any run and not tuned: MLP 64×64 (a common size for LunarLander,
     # and 1.5× the throughput of 128×128 here, see bench/), target copy every 1000 steps, 10000
-    # steps of collection, ε over the first 100000 steps. 2000 episodes and no checkpoints: what
-    # fitted one sitting (about 45 minutes a study part here) before LunarLander runs could be
-    # checkpointed (`envs.replayable`: explicit reset seeds and action replay).
+    # steps of collection, ε over the first 100000 steps. The paper's 5000 episodes; a checkpoint
+    # every 250000 global steps (about 10-15 minutes of work for a study part here; LunarLander runs
+    # resume through `envs.replayable`: explicit reset seeds and action replay).
     "lunar": {"gamma": 0.99, "lr": 1e-4, "buffer_size": 250_000, "eps_end": 0.01, "eps_decay_steps": 100_000,
-              "learning_starts": 10_000, "target_update_interval": 1000, "hidden": (64, 64), "episodes": 2000,
-              "checkpoint_every": 0},
+              "learning_starts": 10_000, "target_update_interval": 1000, "hidden": (64, 64), "episodes": 5000,
+              "checkpoint_every": 250_000},
     # Paper §4.1: batch 32, γ 0.9, lr 1e-4, replay 50000, ε 1 → 0.05 decaying with steps. Ours, fixed
     # on plain DQN only (10 seeds, 1500 episodes) before any MSR run and then frozen: MLP 64×64,
     # ε over 30000 steps, target copy every 500 steps, 1000 steps of collection. That gave E_c

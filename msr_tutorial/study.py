@@ -42,7 +42,8 @@ from .config import Config
 from .dqn import ALGOS
 from .train import train
 
-__all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "terminal_gain", "study_parts",
+__all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
+           "terminal_gain", "study_parts",
            "run_study"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
@@ -98,12 +99,18 @@ def _uav_terminal(algo: str) -> Config:
                           eval_every=UAV_EVAL_EVERY, eval_episodes=UAV_EVAL_EPISODES)
 
 
+LUNAR_EVAL_EVERY, LUNAR_EVAL_EPISODES = 50_000, 20
+"""The LunarLander study's greedy evaluation during training: every 50000 global steps, 20 held-out episodes."""
+
+
 def _lunar_dqn() -> Config:
-    return Config.for_env("lunar", seeds=tuple(range(5)), msr=True, eta=(5.0,), baseline=True)
+    return Config.for_env("lunar", seeds=tuple(range(10)), msr=True, eta=(5.0, 1.0), baseline=True,
+                          eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES)
 
 
 def _lunar_sweep() -> Config:
-    return Config.for_env("lunar", seeds=tuple(range(3)), msr=True, eta=(1.0, 2.0, 10.0))
+    return Config.for_env("lunar", seeds=tuple(range(5)), msr=True, eta=(2.0, 10.0),
+                          eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES)
 
 
 STUDIES = {
@@ -131,16 +138,20 @@ def study_parts(name: str, schedule: str | None = None) -> dict:
 
 
 def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None,
-              eval_episodes: int = 100, schedule: str | None = None):
+              eval_episodes: int = 100, schedule: str | None = None, seeds=None, episodes: int | None = None):
     """Run (or resume) the parts of a study into OUT/<part>/ (OUT/<schedule>/<part>/ for a study
     with schedules; `schedule` None: its first); returns {part: record table}.
 
     After training, each agent's final greedy policy is evaluated on `eval_episodes` fresh
     episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
-    that file exists already with that many episodes; 0 skips the evaluation.
+    that file exists already with that many episodes; 0 skips the evaluation. `seeds` and
+    `episodes` (None: the study's own) override every part's, for a small version of a study or
+    one chunk of its seeds (an agent's run depends only on its seed).
     """
     count(eval_episodes, "eval_episodes", 0)
     all_parts = study_parts(name, schedule)
+    overrides = {k: v for k, v in (("seeds", seeds), ("episodes", episodes)) if v is not None}
+    all_parts = {part: replace(c, **overrides) for part, c in all_parts.items()}
     if name in SCHEDULES:
         out = Path(out) / (schedule or next(iter(SCHEDULES[name])))
     parts = list(all_parts) if not parts else list(parts)

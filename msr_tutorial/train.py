@@ -327,7 +327,7 @@ def read_run_config(path: Path) -> dict:
     return {**old, "complete": old.get("complete", False)}
 
 
-IGNORED_ON_RESUME = ("threads",)
+IGNORED_ON_RESUME = ("threads", "checkpoint_every")
 """Config fields a run may resume with another value of: they do not change its results."""
 
 
