@@ -128,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--seeds", type=parse_seeds, default=None,
                     help="override every part's seeds, e.g. 0-1 for a small version or 5-9 for one chunk")
     st.add_argument("--episodes", type=int, default=None, help="override every part's episodes per agent")
+    st.add_argument("--merge-chunks", default=None, metavar="ROOT[,ROOT...]",
+                    help="instead of training: assemble the one part named by --parts from finished runs of chunks "
+                         "of its seeds (each the --out of this study with --parts PART --seeds ...) into OUT")
     st.add_argument("--eval-episodes", type=int, default=100,
                     help="greedy (ε = 0) evaluation episodes per trained agent, written to "
                          "OUT/<part>/greedy_eval.csv.gz (default: 100; 0: none)")
@@ -270,6 +273,15 @@ def _run(parser, command: str, args: dict, argv) -> int:
                 raise ValueError("--out must name a folder, got an empty path (leave it out for the default)")
             out = args["out"] or f"data/{args['name']}_study"
             parts = args["parts"].split(",") if args["parts"] else None
+            if args["merge_chunks"] is not None:
+                from .study import merge_study_chunks
+                if not parts or len(parts) != 1:
+                    raise ValueError("--merge-chunks needs the one part to assemble: --parts PART")
+                where = merge_study_chunks(args["name"], out, parts[0], args["merge_chunks"].split(","),
+                                           args["schedule"], command="python -m msr_tutorial " + shlex.join(argv),
+                                           seeds=args["seeds"], episodes=args["episodes"])
+                print(f"{parts[0]}: merged {args['merge_chunks']} into {where}/")
+                return 0
             tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
                                command="python -m msr_tutorial " + shlex.join(argv),
                                eval_episodes=args["eval_episodes"], schedule=args["schedule"],

@@ -43,8 +43,7 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "terminal_gain", "study_parts",
-           "run_study"]
+           "terminal_gain", "study_parts", "run_study", "merge_chunks", "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
@@ -175,3 +174,86 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
             write_eval(eval_file, evaluate_models([out_dir / "models" / f"{a}.pt" for a in agents], eval_episodes))
     return tables
 
+
+
+def merge_study_chunks(name: str, out: str | os.PathLike, part: str, chunk_roots, schedule: str | None = None,
+                       command: str | None = None, seeds=None, episodes: int | None = None) -> Path:
+    """`merge_chunks` for a part of a named study: the chunks are ROOT/<part>/ (ROOT/<schedule>/<part>/
+    for a study with schedules) of each of `chunk_roots` (the `--out` of `study NAME --parts PART
+    --seeds ...` runs); the merged part goes where the study writes it. `seeds` and `episodes`
+    override the part's as in `run_study`. Returns its folder."""
+    all_parts = study_parts(name, schedule)
+    overrides = {k: v for k, v in (("seeds", seeds), ("episodes", episodes)) if v is not None}
+    all_parts = {p: replace(c, **overrides) for p, c in all_parts.items()}
+    if part not in all_parts:
+        raise ValueError(f"parts must be one of {list(all_parts)} to merge chunks into, got {part!r}")
+    sub = Path(schedule or next(iter(SCHEDULES[name]))) / part if name in SCHEDULES else Path(part)
+    chunks = [Path(root) / sub for root in chunk_roots]
+    missing = [str(c) for c in chunks if not (c / "config.json").is_file()]
+    if missing:
+        raise FileNotFoundError(f"no finished chunk run in {', '.join(missing)}: run `study {name} --parts {part} "
+                                f"--seeds ... --out ROOT` for each chunk first, or check the folders")
+    return merge_chunks(chunks, Path(out) / sub, all_parts[part], command)
+
+
+def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: str | None = None) -> Path:
+    """Assemble one study part from finished runs of chunks of its seeds (each made by the same
+    part with `seeds` set to a subset, e.g. `study lunar --parts dqn --seeds 0-4 --out A`).
+
+    An agent's run depends only on its seed, so the chunks' agents are the part's agents: this
+    writes into `out_dir` the files the part run in one batch writes (records.csv.gz, evals.csv.gz
+    when the part evaluates, greedy_eval.csv.gz when every chunk has one, models/, config.json with
+    `command`), rows in the part's agent order. Each chunk must be complete, of `config` up to its
+    seeds, and together they must hold every seed of `config` once. Returns `out_dir`.
+    """
+    import dataclasses
+    import json
+
+    import pandas as pd
+
+    from .checkpoints import read_checked, write_checked
+    from .evaluate import read_eval, read_evals, write_eval, write_evals
+    from .records import atomic_write_bytes, read_records, write_records
+    from .train import _completed_table, check_same_config, read_run_config
+
+    chunks, out = [Path(c) for c in chunks], Path(out_dir)
+    seen: list[int] = []
+    for c in chunks:
+        saved = read_run_config(c / "config.json")
+        if not saved["complete"]:
+            raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
+        seeds = tuple(saved["config"].get("seeds", ()))
+        try:
+            check_same_config(saved["config"], replace(config, seeds=seeds), c / "config.json")
+        except ValueError as e:
+            raise ValueError(f"{str(e).split('; ')[0]}: it is not a chunk of this part; remake it with the part's "
+                             f"arguments and --seeds, or leave it out") from None
+        seen += seeds
+    if sorted(seen) != sorted(config.seeds):
+        raise ValueError(f"the chunks hold seeds {sorted(seen)}, the part needs {sorted(config.seeds)} once each; "
+                         f"run the missing chunk or leave out the extra one")
+    order = {s["agent"]: k for k, s in enumerate(config.agents())}
+
+    def merged(read, name: str, key: str):
+        table = pd.concat([read(c / name) for c in chunks], ignore_index=True)
+        return table.iloc[np.lexsort((table[key].to_numpy(), table["agent"].map(order).to_numpy()))]
+
+    out.mkdir(parents=True, exist_ok=True)
+    records = merged(read_records, "records.csv.gz", "episode").reset_index(drop=True)
+    write_records(out / "records.csv.gz", records)
+    _completed_table(out / "records.csv.gz", config)  # every agent, episodes 1..N, in order
+    if config.eval_every:
+        write_evals(out / "evals.csv.gz", merged(read_evals, "evals.csv.gz", "global_step"))
+    if all((c / "greedy_eval.csv.gz").is_file() for c in chunks):
+        write_eval(out / "greedy_eval.csv.gz", merged(read_eval, "greedy_eval.csv.gz", "eval_episode"))
+    fix = "rerun that chunk's command with --resume to save it again"
+    (out / "models").mkdir(exist_ok=True)
+    for c in chunks:
+        for path in sorted((c / "models").glob("*.pt")):
+            state = read_checked(path, "model file", fix)
+            state["config"] = dataclasses.asdict(config)  # the part's config: the agent is the same
+            write_checked(out / "models" / path.name, state)
+    made_from = [read_run_config(c / "config.json")["command"] for c in chunks]
+    meta = {"config": dataclasses.asdict(config), "command": command, "complete": True, "chunks": made_from}
+    atomic_write_bytes(out / "config.json", json.dumps(meta, indent=2).encode())
+    return out

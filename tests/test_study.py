@@ -91,13 +91,60 @@ def test_evaluate_models_reproduces_its_pinned_table():
 def test_lunar_study_is_fig_8_and_9():
     parts = study.study_parts("lunar")
     main, sweep = parts["dqn"], parts["eta_sweep"]
-    assert main.env == sweep.env == "lunar" and main.episodes == sweep.episodes >= 1000
-    assert main.seeds == tuple(range(5)) and main.baseline and main.eta == (5.0,)
-    assert len(sweep.seeds) >= 3 and set(sweep.seeds) <= set(main.seeds) and not sweep.baseline
-    assert set(sweep.eta) | set(main.eta) >= {1.0, 2.0, 5.0, 10.0}
+    assert main.env == sweep.env == "lunar" and main.episodes == sweep.episodes == 5000  # the paper's length
+    assert main.seeds == tuple(range(10)) and main.baseline and main.eta == (5.0, 1.0)
+    assert sweep.seeds == tuple(range(5)) and not sweep.baseline and sweep.eta == (2.0, 10.0)
     paper = (main.batch_size, main.gamma, main.lr, main.buffer_size, main.eps_end)
     assert paper == (32, 0.99, 1e-4, 250_000, 0.01)
+    assert (main.eval_every, main.eval_episodes, main.checkpoint_every) == (50_000, 20, 250_000)
     assert {**vars(sweep), "seeds": main.seeds, "eta": main.eta, "baseline": True} == vars(main)
+
+
+def test_study_overrides_seeds_and_episodes_of_every_part(tmp_path, monkeypatch):
+    tiny = {"a": lambda: Config(seeds=(0, 1, 2), episodes=50, learning_starts=20, hidden=(8,)),
+            "b": lambda: Config(seeds=(4,), episodes=50, learning_starts=20, hidden=(8,))}
+    monkeypatch.setitem(study.STUDIES, "tiny", tiny)
+    tables = study.run_study("tiny", tmp_path, progress=False, eval_episodes=0, seeds=(7,), episodes=2)
+    assert {p: t["agent"].tolist() for p, t in tables.items()} == {"a": ["dqn_s7"] * 2, "b": ["dqn_s7"] * 2}
+
+
+def _files(folder):
+    import gzip
+
+    return {name: gzip.decompress((folder / name).read_bytes())
+            for name in ("records.csv.gz", "evals.csv.gz", "greedy_eval.csv.gz")}
+
+
+def test_chunks_of_seeds_merge_into_the_part_run_in_one_batch(tmp_path, monkeypatch):
+    part = Config(env="uav", seeds=(0, 1, 2), msr=True, baseline=True, episodes=6, learning_starts=20, hidden=(8,),
+                  eval_every=40, eval_episodes=2)
+    monkeypatch.setitem(study.STUDIES, "tiny", {"a": lambda: part})
+    study.run_study("tiny", tmp_path / "whole", progress=False, eval_episodes=3)
+    study.run_study("tiny", tmp_path / "c1", progress=False, eval_episodes=3, seeds=(2, 0))
+    study.run_study("tiny", tmp_path / "c2", progress=False, eval_episodes=3, seeds=(1,))
+    chunks = [tmp_path / "c2" / "a", tmp_path / "c1" / "a"]
+    with pytest.raises(ValueError, match="the part needs"):
+        study.merge_chunks(chunks[:1], tmp_path / "merged", part)
+    with pytest.raises(ValueError, match="another config"):
+        study.merge_chunks(chunks, tmp_path / "merged", Config(**{**vars(part), "gamma": 0.5}))
+    merged = study.merge_chunks(chunks, tmp_path / "merged", part, command="merged")
+    whole = tmp_path / "whole" / "a"
+    assert _files(merged) == _files(whole)  # the same bytes as the part run in one batch
+    assert sorted(p.name for p in (merged / "models").iterdir()) == sorted(p.name for p in (whole / "models").iterdir())
+    for path in (whole / "models").iterdir():
+        (q1, spec1, c1), (q2, spec2, c2) = load_model(path), load_model(merged / "models" / path.name)
+        assert (spec1["agent"], spec1["seed"]) == (spec2["agent"], spec2["seed"]) and c1 == c2 == part
+        assert all(np.array_equal(a, b) for a, b in zip(q1.q_network.agent_params(0), q2.q_network.agent_params(0)))
+    again = study.run_study("tiny", tmp_path / "merged_study", progress=False, eval_episodes=3)  # a fresh part
+    import shutil
+
+    shutil.copytree(merged, tmp_path / "m2" / "a")
+    read_back = study.run_study("tiny", tmp_path / "m2", progress=False, eval_episodes=3)  # complete: kept
+    assert read_back["a"].equals(again["a"])
+    unfinished = tmp_path / "c1" / "a" / "config.json"
+    unfinished.write_text(unfinished.read_text().replace('"complete": true', '"complete": false'))
+    with pytest.raises(ValueError, match="unfinished run"):
+        study.merge_chunks(chunks, tmp_path / "merged", part)
 
 
 def test_study_evaluates_each_agent_greedily_once(tmp_path, monkeypatch):
