@@ -118,8 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("study", help="run (or resume) one of the paper's experiments, part by part",
                         description="Run a named study: each part is a resumable training batch in OUT/<part>/.")
-    st.add_argument("name", help="the study: uav (Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds, and the "
-                                 "terminal-scaling ablation) or lunar (Fig. 8-9: DQN ± MSR η=5, 5 seeds; η sweep)")
+    st.add_argument("name", help="the study: maze (Fig. 6: DQN without MSR and with η = 0.5-8, 10 seeds), uav "
+                                 "(Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds, and the terminal-scaling "
+                                 "ablation) or lunar (Fig. 8-9: DQN, MSR η = 5 and 1 on 10 seeds; η = 2, 10 on 5)")
     st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
     st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
     st.add_argument("--schedule", default=None,
@@ -128,6 +129,15 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--seeds", type=parse_seeds, default=None,
                     help="override every part's seeds, e.g. 0-1 for a small version or 5-9 for one chunk")
     st.add_argument("--episodes", type=int, default=None, help="override every part's episodes per agent")
+    st.add_argument("--checkpoint-every", type=int, default=None, metavar="STEPS",
+                    help="override every part's checkpoint interval in global steps (results do not change)")
+    st.add_argument("--engine", choices=("local", "ray"), default="local",
+                    help="local: each part as one batch in this process (the default); ray: each part split into "
+                         "chunks of seeds, one Ray task each, merged into the same files (see README, 'Scaling out')")
+    st.add_argument("--chunk-seeds", type=int, default=None, metavar="K",
+                    help="with --engine ray: seeds per chunk (default: one chunk per CPU of the cluster)")
+    st.add_argument("--address", default=None, metavar="auto|HOST:PORT",
+                    help="with --engine ray: join a running Ray cluster (default: a local one, stopped at the end)")
     st.add_argument("--merge-chunks", default=None, metavar="ROOT[,ROOT...]",
                     help="instead of training: assemble the one part named by --parts from finished runs of chunks "
                          "of its seeds (each the --out of this study with --parts PART --seeds ...) into OUT")
@@ -229,8 +239,8 @@ def _replay(args: dict) -> int:
 
 INTERRUPTED = {
     "train": "continue with the same command plus --resume",
-    "study": "run the same command again: finished parts are kept, the interrupted one resumes from its checkpoint "
-             "(a part without checkpoints, such as lunar, starts again)",
+    "study": "run the same command again: finished parts (and chunks) are kept, an interrupted one resumes from its "
+             "last checkpoint",
     "record": "no recording was written; run the same command again",
     "replay": "the viewer was closed",
 }
@@ -282,10 +292,17 @@ def _run(parser, command: str, args: dict, argv) -> int:
                                            seeds=args["seeds"], episodes=args["episodes"])
                 print(f"{parts[0]}: merged {args['merge_chunks']} into {where}/")
                 return 0
-            tables = run_study(args["name"], out, parts, progress=not args["no_progress"],
-                               command="python -m msr_tutorial " + shlex.join(argv),
-                               eval_episodes=args["eval_episodes"], schedule=args["schedule"],
-                               seeds=args["seeds"], episodes=args["episodes"])
+            common = dict(progress=not args["no_progress"], command="python -m msr_tutorial " + shlex.join(argv),
+                          eval_episodes=args["eval_episodes"], schedule=args["schedule"], seeds=args["seeds"],
+                          episodes=args["episodes"], checkpoint_every=args["checkpoint_every"])
+            if args["engine"] == "ray":
+                from .cluster import run_study_ray
+                tables = run_study_ray(args["name"], out, parts, chunk_seeds=args["chunk_seeds"],
+                                       address=args["address"], **common)
+            else:
+                if args["chunk_seeds"] is not None or args["address"] is not None:
+                    raise ValueError("--chunk-seeds and --address go with --engine ray")
+                tables = run_study(args["name"], out, parts, **common)
             from .study import SCHEDULES
             if args["name"] in SCHEDULES:
                 out = f"{out}/{args['schedule'] or next(iter(SCHEDULES[args['name']]))}"

@@ -43,7 +43,8 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "terminal_gain", "study_parts", "run_study", "merge_chunks", "merge_study_chunks"]
+           "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "merge_chunks",
+           "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
@@ -112,7 +113,13 @@ def _lunar_sweep() -> Config:
                           eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES)
 
 
+def _maze_sweep() -> Config:
+    return Config(env="maze", algo="dqn", seeds=tuple(range(10)), msr=True, eta=(0.5, 1.0, 2.0, 4.0, 8.0),
+                  baseline=True, episodes=600)
+
+
 STUDIES = {
+    "maze": {"eta_sweep": _maze_sweep},
     "uav": {**{algo: (lambda a=algo: _uav(a)) for algo in ALGOS},
             **{f"{algo}_terminal": (lambda a=algo: _uav_terminal(a)) for algo in ALGOS}},
     "lunar": {"dqn": _lunar_dqn, "eta_sweep": _lunar_sweep},
@@ -136,8 +143,27 @@ def study_parts(name: str, schedule: str | None = None) -> dict:
     return {part: replace(make(), **overrides) for part, make in STUDIES[name].items()}
 
 
+def part_configs(name: str, schedule: str | None = None, parts=None, **overrides) -> dict:
+    """{part: Config} of the named `parts` of study `name` (None: all), with `overrides` (seeds,
+    episodes, checkpoint_every; a None value: the study's own) applied to every part."""
+    all_parts = study_parts(name, schedule)
+    parts = list(all_parts) if not parts else list(parts)
+    unknown = [p for p in parts if p not in all_parts]
+    if unknown:
+        raise ValueError(f"parts must be among {list(all_parts)}, got {unknown}")
+    given = {k: v for k, v in overrides.items() if v is not None}
+    return {part: replace(all_parts[part], **given) for part in parts}
+
+
+def part_folder(name: str, schedule: str | None, part: str) -> Path:
+    """Where study `name` writes `part`, relative to its OUT: <part>, or <schedule>/<part> for a
+    study with schedules."""
+    return Path(schedule or next(iter(SCHEDULES[name]))) / part if name in SCHEDULES else Path(part)
+
+
 def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None,
-              eval_episodes: int = 100, schedule: str | None = None, seeds=None, episodes: int | None = None):
+              eval_episodes: int = 100, schedule: str | None = None, seeds=None, episodes: int | None = None,
+              checkpoint_every: int | None = None, callbacks=()):
     """Run (or resume) the parts of a study into OUT/<part>/ (OUT/<schedule>/<part>/ for a study
     with schedules; `schedule` None: its first); returns {part: record table}.
 
@@ -145,22 +171,15 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
     episodes (the same env seeds for every agent) into OUT/<part>/greedy_eval.csv.gz, unless
     that file exists already with that many episodes; 0 skips the evaluation. `seeds` and
     `episodes` (None: the study's own) override every part's, for a small version of a study or
-    one chunk of its seeds (an agent's run depends only on its seed).
+    one chunk of its seeds (an agent's run depends only on its seed); so does `checkpoint_every`,
+    which does not change results. `callbacks` go to `train`.
     """
     count(eval_episodes, "eval_episodes", 0)
-    all_parts = study_parts(name, schedule)
-    overrides = {k: v for k, v in (("seeds", seeds), ("episodes", episodes)) if v is not None}
-    all_parts = {part: replace(c, **overrides) for part, c in all_parts.items()}
-    if name in SCHEDULES:
-        out = Path(out) / (schedule or next(iter(SCHEDULES[name])))
-    parts = list(all_parts) if not parts else list(parts)
-    unknown = [p for p in parts if p not in all_parts]
-    if unknown:
-        raise ValueError(f"parts must be among {list(all_parts)}, got {unknown}")
+    configs = part_configs(name, schedule, parts, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
     tables = {}
-    for part in parts:
-        out_dir = Path(out) / part
-        tables[part] = train(all_parts[part], out_dir, resume=True, progress=progress, command=command,
+    for part, config in configs.items():
+        out_dir = Path(out) / part_folder(name, schedule, part)
+        tables[part] = train(config, out_dir, resume=True, progress=progress, command=command, callbacks=callbacks,
                              model_dir=out_dir / "models", records_file="records.csv.gz")
         eval_file = out_dir / "greedy_eval.csv.gz"
         if eval_episodes and eval_file.exists():
@@ -182,18 +201,14 @@ def merge_study_chunks(name: str, out: str | os.PathLike, part: str, chunk_roots
     for a study with schedules) of each of `chunk_roots` (the `--out` of `study NAME --parts PART
     --seeds ...` runs); the merged part goes where the study writes it. `seeds` and `episodes`
     override the part's as in `run_study`. Returns its folder."""
-    all_parts = study_parts(name, schedule)
-    overrides = {k: v for k, v in (("seeds", seeds), ("episodes", episodes)) if v is not None}
-    all_parts = {p: replace(c, **overrides) for p, c in all_parts.items()}
-    if part not in all_parts:
-        raise ValueError(f"parts must be one of {list(all_parts)} to merge chunks into, got {part!r}")
-    sub = Path(schedule or next(iter(SCHEDULES[name]))) / part if name in SCHEDULES else Path(part)
+    config = part_configs(name, schedule, [part], seeds=seeds, episodes=episodes)[part]
+    sub = part_folder(name, schedule, part)
     chunks = [Path(root) / sub for root in chunk_roots]
     missing = [str(c) for c in chunks if not (c / "config.json").is_file()]
     if missing:
         raise FileNotFoundError(f"no finished chunk run in {', '.join(missing)}: run `study {name} --parts {part} "
                                 f"--seeds ... --out ROOT` for each chunk first, or check the folders")
-    return merge_chunks(chunks, Path(out) / sub, all_parts[part], command)
+    return merge_chunks(chunks, Path(out) / sub, config, command)
 
 
 def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: str | None = None) -> Path:

@@ -1,0 +1,245 @@
+"""Studies on a Ray cluster: each part split into chunks of seeds, one Ray task a chunk.
+
+An agent's run depends only on its seed (a test holds this bit for bit), so a study part splits
+exactly into chunks of its seeds that can train anywhere. `run_study_ray` runs each chunk as one
+Ray task (`num_cpus=1`, retried if its worker dies) that trains, checkpoints and evaluates its
+agents with the ordinary `study.run_study` into its own folder, OUT/.chunks/<part>/<seeds>/;
+the driver then merges the chunks (`study.merge_chunks`) into exactly the files a local run
+writes in OUT/<part>/ and removes the chunk folders. Rerunning the same command skips finished
+parts and chunks, and an interrupted chunk resumes from its checkpoint.
+
+Nothing here imports Ray until `run_study_ray` is called: `train`, `study --engine local` (the
+default), the notebooks and the tests of everything else never start it.
+
+On a cluster of several machines, OUT must be a path every node can write, and the same
+filesystem (NFS, a mounted volume) for an interrupted chunk to resume on another node; a chunk's
+results also come back to the driver with the task's return value, so a finished chunk is
+merged even without a shared filesystem.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .checks import count
+from .study import merge_chunks, part_configs, part_folder, run_study
+
+__all__ = ["run_study_ray", "chunks_of", "check_address"]
+
+CHUNKS = ".chunks"
+"""OUT's folder for the chunks while a study runs on Ray (removed once its parts are merged)."""
+
+
+def chunks_of(seeds, size: int) -> list[tuple[int, ...]]:
+    """`seeds` in consecutive chunks of `size` (the last one may be smaller)."""
+    seeds = tuple(seeds)
+    return [seeds[k:k + size] for k in range(0, len(seeds), size)]
+
+
+def _chunk_name(seeds) -> str:
+    return "seeds-" + "_".join(str(s) for s in seeds)
+
+
+def check_address(address: str) -> None:
+    """A clear error, quickly, if HOST:PORT does not accept connections (Ray itself would retry a
+    wrong address for minutes); `auto` is left to Ray, which fails at once without a cluster."""
+    if address == "auto":
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ValueError(f"--address must be auto or HOST:PORT (a Ray head node's GCS, port 6379 by default), "
+                         f"got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+    except OSError as e:
+        raise ValueError(f"--address {address}: no Ray cluster answers there ({e.strerror or e}); start one with "
+                         f"`ray start --head` on that machine, or leave --address out for a local one") from None
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--engine ray needs Ray: pip install ray==2.60.0 (environment.txt), or use "
+                         "--engine local") from None
+    return ray
+
+
+def _result_files(folder: Path) -> dict[str, bytes]:
+    """A finished chunk's files (records, evaluations, config, models) as {relative path: bytes}."""
+    files = [p for p in folder.rglob("*") if p.is_file() and not p.name.startswith(".")
+             and p.name != "checkpoint.pt"]
+    return {str(p.relative_to(folder)): p.read_bytes() for p in files}
+
+
+def _write_missing(folder: Path, files: dict[str, bytes]) -> None:
+    """Write a chunk's returned files where the driver keeps them (already there on a shared
+    filesystem, or on this machine's local instance)."""
+    from .records import atomic_write_bytes
+
+    for rel, data in files.items():
+        path = folder / rel
+        if not (path.is_file() and path.read_bytes() == data):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(path, data)
+
+
+def _complete(folder: Path) -> bool:
+    import json
+
+    try:
+        return json.loads((folder / "config.json").read_text()).get("complete") is True
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _remote_functions(ray):
+    """The chunk task and the progress actor (defined here so that importing this module needs no Ray)."""
+
+    @ray.remote(num_cpus=0)
+    class Progress:
+        """Episodes finished so far, per chunk: the driver's one progress bar reads their sum."""
+
+        def __init__(self):
+            self.done = {}
+
+        def set(self, chunk: str, episodes: int):
+            self.done[chunk] = episodes
+
+        def total(self) -> int:
+            return sum(self.done.values())
+
+    @ray.remote(num_cpus=1, max_retries=3)
+    def run_chunk(name, root, part, seeds, schedule, eval_episodes, episodes, checkpoint_every, command, progress):
+        """Train, checkpoint and evaluate one chunk of a part's seeds into `root` (resuming what is
+        there); returns the chunk's result files."""
+        (Path(root) / ".worker").write_text(str(os.getpid()))  # for whoever watches the chunk (tests)
+        last = [0.0]
+
+        def report(trainer, rows):
+            now = time.monotonic()
+            if now - last[0] > 0.5 or trainer.done:
+                last[0] = now
+                done = int(np.minimum(trainer.episode_count, trainer.config.episodes).sum())
+                progress.set.remote(root, done)
+
+        run_study(name, root, [part], progress=False, command=command, eval_episodes=eval_episodes,
+                  schedule=schedule, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every,
+                  callbacks=[report])
+        return _result_files(Path(root) / part_folder(name, schedule, part))
+
+    return run_chunk, Progress
+
+
+def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool = True, command: str | None = None,
+                  eval_episodes: int = 100, schedule: str | None = None, seeds=None, episodes: int | None = None,
+                  checkpoint_every: int | None = None, chunk_seeds: int | None = None,
+                  address: str | None = None) -> dict:
+    """`study.run_study` on Ray: the same files in OUT (bit for bit), made by one Ray task per chunk
+    of `chunk_seeds` seeds (None: one chunk per CPU of the cluster). `address`: `auto` or HOST:PORT
+    of a running cluster; None starts a local Ray instance (no dashboard) and stops it at the end.
+    Returns {part: record table}."""
+    if chunk_seeds is not None:
+        count(chunk_seeds, "chunk_seeds", 1)
+    count(eval_episodes, "eval_episodes", 0)
+    configs = part_configs(name, schedule, parts, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
+    out = Path(out)
+    if address is not None:
+        check_address(address)
+    todo = [part for part in configs if not _complete(out / part_folder(name, schedule, part))]
+    if todo:
+        ray = _ray()
+        package = str(Path(__file__).resolve().parent)
+        try:
+            ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
+                     log_to_driver=False, logging_level="ERROR", configure_logging=False,
+                     runtime_env={"py_modules": [package], "excludes": ["__pycache__"]})
+        except ConnectionError as e:
+            raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
+                             f"--address out for a local one") from None
+        try:
+            _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes, schedule, episodes,
+                        checkpoint_every, chunk_seeds)
+        finally:
+            ray.shutdown()
+    # Every part is now complete in OUT: read back, verified and evaluated as a local run does it.
+    return run_study(name, out, list(configs), progress=False, command=command, eval_episodes=eval_episodes,
+                     schedule=schedule, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
+
+
+def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes, schedule, episodes,
+                checkpoint_every, chunk_seeds):
+    from tqdm.auto import tqdm
+
+    run_chunk, Progress = _remote_functions(ray)
+    size = chunk_seeds or max(1, math.ceil(max(len(configs[p].seeds) for p in todo)
+                                           / max(1, int(ray.cluster_resources().get("CPU", 1)))))
+    reporter = Progress.remote()
+    jobs, folders = {}, {part: [] for part in todo}
+    for part in todo:
+        for chunk in chunks_of(configs[part].seeds, size):
+            root = out / CHUNKS / part_folder(name, schedule, part) / _chunk_name(chunk)
+            root.mkdir(parents=True, exist_ok=True)
+            folder = root / part_folder(name, schedule, part)
+            folders[part].append(folder)
+            if _complete(folder):
+                continue  # a finished chunk of an interrupted study
+            chunk_command = _chunk_command(name, part, chunk, root, schedule, episodes, eval_episodes)
+            ref = run_chunk.remote(name, str(root), part, chunk, schedule, eval_episodes, episodes,
+                                   checkpoint_every, chunk_command, reporter)
+            jobs[ref] = folder
+    total = sum(len(c.agents()) * c.episodes for p, c in configs.items() if p in todo)
+    done_before = sum(len(configs[p].agents()) // len(configs[p].seeds) * len(_seeds_in(f)) * configs[p].episodes
+                      for p in todo for f in folders[p] if _complete(f))
+    bar = tqdm(total=total, initial=done_before, desc=f"{name} on Ray x{len(jobs)} chunks", unit="ep",
+               disable=not progress)
+    pending = list(jobs)
+    try:
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            for ref in ready:
+                try:
+                    files = ray.get(ref)
+                except ray.exceptions.RayTaskError as e:  # the chunk's own error, as a local run gives it
+                    cause = getattr(e, "cause", None)
+                    if isinstance(cause, (ValueError, OSError)):
+                        raise cause from None
+                    raise
+                _write_missing(jobs[ref], files)
+            bar.n = done_before + ray.get(reporter.total.remote())
+            bar.refresh()
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        bar.close()
+    for part in todo:
+        merge_chunks(folders[part], out / part_folder(name, schedule, part), configs[part], command)
+        shutil.rmtree(out / CHUNKS / part_folder(name, schedule, part), ignore_errors=True)
+    for folder in sorted((out / CHUNKS).rglob("*"), reverse=True) + [out / CHUNKS]:
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()  # empty once every part is merged
+
+
+def _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:
+    """The local command that makes the same chunk (a record of what each task ran)."""
+    import shlex
+
+    args = ["python", "-m", "msr_tutorial", "study", name, "--parts", part, "--seeds", ",".join(map(str, seeds))]
+    args += ["--schedule", schedule] if schedule else []
+    args += ["--episodes", str(episodes)] if episodes is not None else []
+    return shlex.join(args + ["--eval-episodes", str(eval_episodes), "--out", str(root)])
+
+
+def _seeds_in(folder: Path) -> list:
+    import json
+
+    return json.loads((folder / "config.json").read_text())["config"]["seeds"]

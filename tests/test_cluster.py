@@ -1,0 +1,98 @@
+"""Studies on Ray (`--engine ray`): the same files as a local run, bit for bit, on a local instance."""
+
+import gzip
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from msr_tutorial import cluster, study
+from msr_tutorial.checkpoints import load_model
+
+SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
+
+
+def _same_part(a: Path, b: Path):
+    """Two part folders hold the same results: tables byte for byte, models with the same weights."""
+    for name in ("records.csv.gz", "greedy_eval.csv.gz"):
+        assert gzip.decompress((a / name).read_bytes()) == gzip.decompress((b / name).read_bytes()), name
+    models = sorted(p.name for p in (a / "models").iterdir())
+    assert models == sorted(p.name for p in (b / "models").iterdir()) and len(models) == 12
+    for name in models:
+        (qa, sa, ca), (qb, sb, cb) = load_model(a / "models" / name), load_model(b / "models" / name)
+        assert (sa["agent"], sa["seed"], ca) == (sb["agent"], sb["seed"], cb)
+        assert all(np.array_equal(x, y) for x, y in zip(qa.q_network.agent_params(0), qb.q_network.agent_params(0)))
+
+
+def test_maze_study_on_ray_equals_the_local_run(tmp_path, monkeypatch):
+    local = study.run_study("maze", tmp_path / "local", progress=False, **SMALL)
+    on_ray = cluster.run_study_ray("maze", tmp_path / "ray", progress=False, chunk_seeds=1, **SMALL)
+    assert on_ray["eta_sweep"].equals(local["eta_sweep"])
+    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+    assert not (tmp_path / "ray" / cluster.CHUNKS).exists()  # merged, then the chunks are removed
+    assert sorted(p.name for p in (tmp_path / "ray" / "eta_sweep").iterdir()) == sorted(
+        p.name for p in (tmp_path / "local" / "eta_sweep").iterdir())
+
+    def no_ray():
+        raise AssertionError("a finished study must not start Ray")
+
+    monkeypatch.setattr(cluster, "_ray", no_ray)
+    again = cluster.run_study_ray("maze", tmp_path / "ray", progress=False, chunk_seeds=1, **SMALL)
+    assert again["eta_sweep"].equals(local["eta_sweep"])
+
+
+def test_chunks_split_the_seeds_in_order():
+    assert cluster.chunks_of(range(5), 2) == [(0, 1), (2, 3), (4,)]
+    assert cluster.chunks_of((3, 1), 5) == [(3, 1)]
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "msr_tutorial", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tmp_path):
+    """The chunk of seed 0 is killed (SIGKILL to its Ray worker) after its first checkpoint; Ray
+    runs the task again, it resumes from the checkpoint, and the merged part equals a local run."""
+    args = ["--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500"]
+    run = _cli("study", "maze", *args, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray"))
+    chunk = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep" / "seeds-0"
+    deadline, killed = time.monotonic() + 240, None
+    while killed is None and time.monotonic() < deadline and run.poll() is None:
+        if (chunk / "eta_sweep" / "checkpoint.pt").exists() and (chunk / ".worker").exists():
+            killed = int((chunk / ".worker").read_text())
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.05)
+    out, err = run.communicate(timeout=300)
+    assert killed is not None, f"the chunk finished before it could be killed: {err[-2000:]}"
+    assert run.returncode == 0, err[-2000:]
+    assert "eta_sweep: 3600 rows for 12 agents" in out
+    assert "3600/3600" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
+    study.run_study("maze", tmp_path / "local", progress=False, seeds=(0, 1), episodes=300, eval_episodes=3,
+                    checkpoint_every=500)
+    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
+    (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
+    (["--address", "auto"], "--address auto: Could not find any running Ray instance"),
+    (["--chunk-seeds", "0"], "chunk_seeds must be"),
+])
+def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
+    run = _cli("study", "maze", "--seeds", "0", "--episodes", "2", "--engine", "ray", *args,
+               "--out", str(tmp_path), env={**os.environ, "RAY_ADDRESS": ""})
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 2 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "eta_sweep").exists()
+
+
+def test_ray_options_need_the_ray_engine(tmp_path):
+    run = _cli("study", "maze", "--chunk-seeds", "1", "--out", str(tmp_path))
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 2 and "--chunk-seeds and --address go with --engine ray" in err
