@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench data uav-calibration uav-study lunar-study venv clean
+.PHONY: lab test bench bench-ray data uav-calibration uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -92,6 +92,10 @@ data/recordings/lunar_dqn_msr.rrd: | $(STAMP)
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -r bench/requirements.txt
 	$(PY) bench/throughput.py $(BENCH_ARGS)
+
+# One study part (the maze's) with --engine local against --engine ray on this machine's cores.
+bench-ray: $(STAMP)
+	$(PY) bench/ray_scaling.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
