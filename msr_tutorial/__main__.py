@@ -15,6 +15,7 @@ import json
 import shlex
 import signal
 import sys
+from pathlib import Path
 
 from .config import PRESETS, Config, field_docs
 from .envs import ENV_IDS
@@ -193,7 +194,6 @@ def _train(args: dict, argv) -> int:
 
 def _model_files(model_dir, config) -> set:
     """The model files of `config`'s agents in `model_dir` with their modification times."""
-    from pathlib import Path
 
     found = set()
     for s in config.agents():
@@ -217,12 +217,11 @@ def _record(args: dict) -> int:
 
 def _replay(args: dict) -> int:
     import subprocess
-    from pathlib import Path
 
     from .record import check_recording_file
 
     path = Path(args["file"])
-    check_recording_file(path)
+    check_recording_file(path, complete=True)
     web = ["--serve-web", "--bind", args["bind"]] if args["web"] else []
     cmd = [sys.executable, "-m", "rerun", *web, str(path)]
     viewer = subprocess.Popen(cmd)
@@ -314,7 +313,8 @@ def _run(parser, command: str, args: dict, argv) -> int:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     except OSError as e:  # a full disk or quota, a read-only folder, a file without permissions
         where = f" {e.filename}" if e.filename else ""
-        after = {"train": " plus --resume (the last checkpoint is kept)",
+        kept = command == "train" and args.get("out") and (Path(args["out"]) / "checkpoint.pt").is_file()
+        after = {"train": " plus --resume" + (" (its last checkpoint is kept)" if kept else ""),
                  "study": " (finished parts are kept)"}.get(command, "")
         if e.errno in (errno.ENOSPC, errno.EDQUOT) or e.errno == errno.EIO:
             fix, what = "free space (or choose another --out)", f"cannot write{where}"

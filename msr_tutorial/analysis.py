@@ -38,14 +38,81 @@ from .metrics import (
 )
 from .records import labels
 
-__all__ = ["METRICS", "timeout_rate_by_group", "read_part", "per_seed", "settings", "paired", "success_at_epsilon",
-           "episode_at_epsilon"]
+__all__ = ["METRICS", "LUNAR_METRICS", "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed",
+           "moving_mean", "settings", "paired", "success_at_epsilon", "episode_at_epsilon"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
            "R_a": "R_a (episodes 4001–5000)", "timeout_rate": "timeouts (episodes 4001–5000)",
            "greedy_success": "final greedy success"}
 """The per-seed metrics `per_seed` computes, with their names in tables."""
+
+
+LUNAR_METRICS = {"R_post": "mean return, episodes 4001–5000", "last100": "mean return, episodes 4901–5000",
+                 "at_3000": "100-episode mean at episode 3000", "at_4000": "100-episode mean at episode 4000",
+                 "E_solved": "first episode with 100-episode mean ≥ 200",
+                 "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
+                 "timeout_rate": "timeouts (episodes 4001–5000)", "greedy_solved": "final greedy solved share"}
+"""The per-seed LunarLander metrics `lunar_per_seed` computes, with their names in tables."""
+
+
+def moving_mean(records: pd.DataFrame, column: str = "raw_return", window: int = 100) -> pd.Series:
+    """Each agent's trailing `window`-episode mean of `column` (NaN for its first window − 1
+    episodes), aligned with the table's rows."""
+    window = checks.count(window, "window")
+    return records.groupby("agent", sort=False)[column].transform(lambda x: x.rolling(window).mean())
+
+
+def lunar_per_seed(records: pd.DataFrame, evals: pd.DataFrame | None = None,
+                   greedy_eval: pd.DataFrame | None = None, max_steps: int = 1000, solved: float = 200.0,
+                   start: int = 4000, end: int = 5000) -> pd.DataFrame:
+    """Every `LUNAR_METRICS` column for every agent of a LunarLander table, indexed by (setting,
+    seed), all on the raw return:
+
+    - `R_post`: mean return over episodes (start, end] (the paper's "accumulated reward per
+      episode after convergence", ≈ 170 for DQN and ≈ 220 with MSR); `last100`: episodes end−99…end;
+    - `at_3000`, `at_4000`: the trailing 100-episode mean at episodes 3000 and 4000 (where the
+      paper puts MSR's and DQN's convergence);
+    - `E_solved`: the first episode whose trailing 100-episode mean reaches `solved` (Gymnasium's
+      "solved"; NaN: never, censored);
+    - `greedy_E_c_steps`, `greedy_E_c`: the first of two consecutive greedy evaluations during
+      training with at least 80 % of episodes solved (in global steps and episodes; needs `evals`);
+    - `timeout_rate`: the share of episodes (start, end] that ran to `max_steps` ("hovering");
+    - `greedy_solved`: the final agent's solved share over its greedy episodes (needs `greedy_eval`).
+    """
+    solved = checks.real(solved, "solved")
+    if records["episode"].max() < end:
+        raise ValueError(f"the table ends at episode {records['episode'].max()}, the metrics need episodes up to "
+                         f"{end}: pass a shorter start and end for a shorter run")
+    key = [labels(records).rename("setting"), records["seed"]]
+    ep, ret = records["episode"], records["raw_return"]
+    mean100 = moving_mean(records)
+
+    def window(lo, hi):
+        inside = (ep > lo) & (ep <= hi)
+        return ret[inside].groupby([k[inside] for k in key], sort=False).mean()
+
+    def at(episode):
+        rows = ep == episode
+        return mean100[rows].groupby([k[rows] for k in key], sort=False).first()
+
+    def first_solved(rows: pd.DataFrame) -> float:
+        hits = np.flatnonzero(rows["mean100"].to_numpy() >= solved)
+        return float(rows["episode"].to_numpy()[hits[0]]) if hits.size else float("nan")
+
+    out = pd.DataFrame({"R_post": window(start, end), "last100": window(end - 100, end),
+                        "at_3000": at(3000), "at_4000": at(4000)})
+    out["E_solved"] = records.assign(mean100=mean100).groupby(key, sort=False)[["mean100", "episode"]].apply(
+        first_solved)
+    if evals is not None:
+        greedy = greedy_convergence(evals)
+        out["greedy_E_c_steps"] = greedy["greedy_ec_step"]
+        out["greedy_E_c"] = greedy["greedy_ec_episode"]
+    out["timeout_rate"] = timeout_rate_by_group(records, max_steps, start, end)
+    if greedy_eval is not None:
+        ok = (greedy_eval["raw_return"] >= solved).astype(float)
+        out["greedy_solved"] = ok.groupby([labels(greedy_eval), greedy_eval["seed"]], sort=False).mean()
+    return out
 
 
 def timeout_rate_by_group(table: pd.DataFrame, max_steps: int, start: int = 4000, end: int = 5000) -> pd.Series:

@@ -23,6 +23,7 @@ import hashlib
 import io
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -77,8 +78,15 @@ def read_checked(path: str | os.PathLike, what: str, fix: str, legacy: bool = Fa
     path = Path(path)
     if path.is_file() and path.stat().st_size == 0:
         raise DamagedFile(f"the {what} {path} is empty (a write cut short?); {fix}")
+    if path.is_file():
+        with open(path, "rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04" and not magic.startswith(b"\x80"):  # torch's zip, or its legacy pickle
+            raise DamagedFile(f"the {what} {path} is not a file saved by torch (it does not begin like one); {fix}")
     try:
-        outer = torch.load(path, weights_only=True)
+        with warnings.catch_warnings():  # torch's warnings about a damaged file: the error below says it
+            warnings.simplefilter("ignore")
+            outer = torch.load(path, weights_only=True)
     except Exception as e:  # truncated, random bytes, or a pickle holding more than tensors
         first = (str(e).strip().splitlines() or [""])[0].split(". ")[0][:160]  # torch's first sentence
         raise DamagedFile(f"the {what} {path} cannot be read ({type(e).__name__}{': ' + first if first else ''}); "
@@ -180,7 +188,7 @@ def save_models(trainer, directory: str | os.PathLike) -> list[Path]:
     A file holds the run's config, the agent's spec and its weights: a few hundred KB at most.
     """
     directory = Path(directory)
-    check_writable(directory)
+    check_writable(directory, "model_dir (--save-model)")
     paths = []
     for i, spec in enumerate(trainer.specs):
         params = trainer.final_params.get(i) or trainer.dqn.q_network.agent_params(i)
@@ -217,12 +225,13 @@ def _model(state: dict):
     return dqn, spec, config
 
 
-def check_writable(out: Path) -> None:
-    """Make `out` if needed; a clear error if files cannot be written there."""
+def check_writable(out: Path, what: str = "out_dir (--out)") -> None:
+    """Make `out` if needed; a clear error naming it as `what` if files cannot be written there."""
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:
-        raise ValueError(f"out_dir {str(out)!r} is not writable: {e.strerror or e}") from None
+        raise ValueError(f"{what} {str(out)!r} is not a writable folder: {e.strerror or e}; give another folder") \
+            from None

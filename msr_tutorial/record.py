@@ -175,8 +175,15 @@ def check_recording_file(path: str | os.PathLike, complete: bool = False) -> Pat
         raise ValueError(f"{path} is not a rerun recording (.rrd): it does not begin with the .rrd header; "
                          f"remake it (see README, 'How data/ was made')")
     if complete and RRD_FOOTER not in tail:
-        raise ValueError(f"the recording {path} is incomplete (no .rrd footer: cut short, e.g. by a full disk)")
+        raise ValueError(f"the recording {path} is incomplete (no .rrd footer: cut short, e.g. by a full disk or a "
+                         f"copy); remake it (see README, 'How data/ was made')")
     return path
+
+
+RECORDING_MIN_FREE = 16 * 2**20
+"""Free space a recording's folder must have before one is written (our largest, LunarLander's
+with frames, is under 8 MB). On a disk with a few KB left, rerun 0.41's file writer can block
+without end and ignore Ctrl-C and SIGTERM, so the room is checked up front, not found missing."""
 
 
 class _RecordingFile:
@@ -190,6 +197,10 @@ class _RecordingFile:
         self.path = check_recording_path(path)
         self.tmp = self.path.with_name(f".{self.path.name}.partial")
         self.tmp.unlink(missing_ok=True)
+        free = shutil.disk_usage(self.path.parent).free
+        if free < RECORDING_MIN_FREE:  # rerun's file writer can hang, deaf to signals, on a disk that fills
+            raise OSError(errno.ENOSPC, f"only {free / 2**20:.1f} MiB free, and a recording needs at least "
+                                        f"{RECORDING_MIN_FREE // 2**20} MiB of room", str(self.path))
         self.rec = import_rerun().RecordingStream("msr_tutorial")
         try:
             self.rec.save(self.tmp, default_blueprint=blueprint)
@@ -263,7 +274,7 @@ class Recorder:
 
     def __init__(self, path: str | os.PathLike, every: int = 100, agents: list[int] | None = None,
                  frame_every: int = 4):
-        self.every = checks.count(every, "every")
+        self.every = checks.count(every, "record_every (--record-every)")
         self.path, self.agents = check_recording_path(path), agents
         self.frame_every = checks.count(frame_every, "frame_every")
         self.file = self.trainer = self.scene = None  # opened at the first callback, when the agents are known
@@ -379,6 +390,10 @@ def record_model(model_path: str | os.PathLike, out: str | os.PathLike, episodes
     from .checkpoints import load_model
 
     episodes = checks.count(episodes, "episodes")
+    seed = checks.seed(seed, "seed")
+    if seed + episodes - 1 > checks.MAX_SEED:
+        raise ValueError(f"seed + episodes - 1 must be at most {checks.MAX_SEED} (rollout k resets with seed + k), "
+                         f"got {seed} + {episodes} - 1")
     check_recording_path(out)
     dqn, spec, config = load_model(model_path)
     scene = scene_for(config.env, config.env_kwargs, frame_every)

@@ -229,7 +229,7 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
     from .checkpoints import read_checked, write_checked
     from .evaluate import read_eval, read_evals, write_eval, write_evals
     from .records import atomic_write_bytes, read_records, write_records
-    from .train import _completed_table, check_same_config, read_run_config
+    from .train import _completed_table, check_digests, check_same_config, digests, read_run_config
 
     chunks, out = [Path(c) for c in chunks], Path(out_dir)
     seen: list[int] = []
@@ -237,6 +237,7 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
         saved = read_run_config(c / "config.json")
         if not saved["complete"]:
             raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
+        check_digests(c, saved)
         seeds = tuple(saved["config"].get("seeds", ()))
         try:
             check_same_config(saved["config"], replace(config, seeds=seeds), c / "config.json")
@@ -269,6 +270,8 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
             state["config"] = dataclasses.asdict(config)  # the part's config: the agent is the same
             write_checked(out / "models" / path.name, state)
     made_from = [read_run_config(c / "config.json")["command"] for c in chunks]
-    meta = {"config": dataclasses.asdict(config), "command": command, "complete": True, "chunks": made_from}
+    tables = ["records.csv.gz"] + (["evals.csv.gz"] if config.eval_every else [])
+    meta = {"config": dataclasses.asdict(config), "command": command, "complete": True,
+            "sha256": digests(out, tables), "chunks": made_from}
     atomic_write_bytes(out / "config.json", json.dumps(meta, indent=2).encode())
     return out

@@ -258,7 +258,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     if model_dir is not None:
         if not str(model_dir).strip():
             raise ValueError("model_dir must name a folder, got an empty path")
-        check_writable(Path(model_dir))
+        check_writable(Path(model_dir), "model_dir (--save-model)")
     if out_dir is None:
         trainer = Trainer(config)
         table = trainer.run(callbacks, progress)
@@ -280,6 +280,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
                              f"to continue it, or choose another out_dir")
         check_same_config(old["config"], config, config_path)
         if old["complete"] and records_path.exists():
+            check_digests(out, old)
             table = _completed_table(records_path, config)
             if config.eval_every:
                 _completed_evals(out / "evals.csv.gz")
@@ -304,11 +305,31 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     # The results first (records, evaluations, then config.json saying they are complete), then
     # what is optional (the models): a full disk while saving the models loses no result.
     write_tables(trainer, table)
-    atomic_write_bytes(config_path, json.dumps({**meta, "complete": True}, indent=2).encode())
+    names = [records_path.name] + (["evals.csv.gz"] if config.eval_every else [])
+    atomic_write_bytes(config_path, json.dumps({**meta, "complete": True, "sha256": digests(out, names)},
+                                               indent=2).encode())
     if model_dir is not None:
         save_models(trainer, model_dir)
     ckpt.unlink(missing_ok=True)
     return table
+
+
+def digests(folder: Path, names) -> dict:
+    """{name: SHA-256 hex digest} of the files `names` in `folder` (a completed run's config.json
+    holds those of its tables, so that a changed value is found even where it is in range)."""
+    import hashlib
+
+    return {name: hashlib.sha256((Path(folder) / name).read_bytes()).hexdigest() for name in names}
+
+
+def check_digests(folder: Path, saved: dict) -> None:
+    """A clear error if a table of a completed run no longer has the SHA-256 its config.json holds
+    (an edit by hand, or damage); runs made before the digests were kept have none to check."""
+    for name, digest in (saved.get("sha256") or {}).items():
+        path = Path(folder) / name
+        if path.is_file() and digests(folder, [name])[name] != digest:
+            raise ValueError(f"{path} was changed after its run completed (its SHA-256 differs from the one in "
+                             f"config.json); delete it and rerun the same command with --resume to remake it")
 
 
 def read_run_config(path: Path) -> dict:

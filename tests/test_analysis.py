@@ -8,6 +8,8 @@ from msr_tutorial import Config, train
 from msr_tutorial.analysis import (
     METRICS,
     episode_at_epsilon,
+    lunar_per_seed,
+    moving_mean,
     paired,
     per_seed,
     read_part,
@@ -33,6 +35,29 @@ def test_timeout_rate_counts_step_limit_episodes_without_success_in_the_window()
     assert rate[("DQN + MSR (η=2)", 0)] == 3 / 4
     with pytest.raises(ValueError, match="no episodes in"):
         timeout_rate_by_group(table, max_steps=200, start=10, end=20)
+
+
+def test_lunar_metrics_by_hand():
+    """Returns rising by 1/20 an episode (DQN) and a constant 230 (MSR η = 2), 5000 episodes."""
+    n = 5000
+    episodes = np.arange(1, n + 1)
+    dqn = rows("dqn_s0", 0, False, np.where((episodes > 4000) & (episodes % 2 == 0), 1000, 300), [False] * n)
+    msr = rows("dqn_msr2_s0", 0, True, [300] * n, [False] * n)
+    for k, r in enumerate(dqn):
+        r["raw_return"] = episodes[k] / 20
+    for r in msr:
+        r["raw_return"] = 230.0
+    table = frame(dqn + msr)
+    m = lunar_per_seed(table)
+    d, t = m.loc[("DQN", 0)], m.loc[("DQN + MSR (η=2)", 0)]
+    assert d["R_post"] == pytest.approx(4500.5 / 20) and d["last100"] == pytest.approx(4950.5 / 20)
+    assert d["at_3000"] == pytest.approx(2950.5 / 20) and d["at_4000"] == pytest.approx(3950.5 / 20)
+    assert d["E_solved"] == 4050  # (e - 49.5) / 20 >= 200 first at e = 4050
+    assert d["timeout_rate"] == 0.5 and t["timeout_rate"] == 0
+    assert t["E_solved"] == 100 and t["R_post"] == 230  # the first full window
+    assert np.isnan(moving_mean(table).iloc[98]) and moving_mean(table).iloc[99] == pytest.approx(50.5 / 20)
+    with pytest.raises(ValueError, match="ends at episode 5000"):
+        lunar_per_seed(table, end=6000)
 
 
 def per_seed_table(base, treated):

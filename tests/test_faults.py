@@ -27,6 +27,8 @@ from msr_tutorial.record import record_model, rollouts_from_recording
 from msr_tutorial.records import COLUMNS, write_records
 from msr_tutorial.train import Trainer, check_memory
 
+COLUMNS_LIST = list(COLUMNS)
+
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
 SMALL = dict(episodes=20, learning_starts=50, buffer_size=500, eps_decay_steps=300, hidden=(8,))
@@ -136,12 +138,19 @@ def test_full_tmpfs_train_and_models(tiny_fs, tmp_path, capsys):
 MODEL = ROOT / "data/models/uav_dqn_msr/dqn_msr2_s0.pt"
 
 
-def test_full_tmpfs_recording(tiny_fs, capsys):
+@pytest.mark.parametrize("free", [64 * 1024, 8 * 1024])
+def test_full_tmpfs_recording_is_refused_up_front(tiny_fs, free):
+    """With a few KB left, rerun's file writer used to block without end, deaf to Ctrl-C and SIGTERM:
+    the room is now checked first (in a child process here, so that a hang fails the test)."""
     mnt, fill = tiny_fs
-    fill(64 * 1024)
-    code, _, err = cli(["record", "--model", MODEL, "--episodes", "20", "--out", mnt / "u.rrd"], capsys)
-    one_line_error(code, err, "u.rrd", "not completely written")
-    assert not (mnt / "u.rrd").exists() and leftovers(mnt) == []
+    fill(free)
+    for args in (["record", "--model", MODEL, "--episodes", "20", "--out", mnt / "u.rrd"],
+                 ["train", "--env", "uav", *QUICK, "--record", mnt / "t.rrd", "--out", mnt / "run"]):
+        run = subprocess.run([sys.executable, "-m", "msr_tutorial", *map(str, args)], capture_output=True, text=True,
+                             timeout=120, cwd=ROOT)
+        one_line_error(run.returncode, run.stderr, "MiB free", "a recording needs at least 16 MiB", ".rrd",
+                       "free space")
+    assert not (mnt / "u.rrd").exists() and not (mnt / "t.rrd").exists() and leftovers(mnt) == []
 
 
 def test_a_recording_cut_short_is_not_renamed_into_place(tmp_path, monkeypatch):
@@ -241,7 +250,8 @@ def test_a_damaged_checkpoint_is_one_line_from_the_command_line(interrupted, dam
     data = {"empty": b"", "truncated": data[: len(data) // 2], "random": np.random.default_rng(0).bytes(5000),
             "flipped": data[:3000] + bytes(b ^ 0xFF for b in data[3000:3004]) + data[3004:]}[damage]
     ckpt.write_bytes(data)
-    with pytest.raises(ValueError, match="is empty" if damage == "empty" else "cannot be read|is damaged"):
+    expected = "is empty" if damage == "empty" else "cannot be read|is damaged|not a file saved by torch"
+    with pytest.raises(ValueError, match=expected):
         load_checkpoint(ckpt, config)
     code, _, err = cli(["train", "--seeds", "0", "--episodes", "20", "--learning-starts", "50", "--buffer-size", "500",
                         "--eps-decay-steps", "300", "--hidden", "8", "--checkpoint-every", "50", "--no-progress",
@@ -329,6 +339,21 @@ def test_a_completed_run_verifies_its_table_before_trusting_it(done_run, edit, w
     one_line_error(code, err, str(out / "records.csv"), "delete it and rerun", *words)
     (out / "records.csv").unlink()  # the way forward works: the run is remade
     assert cli([*args, "--resume"], capsys)[0] == 0 and len(read_records(out / "records.csv")) == 10
+
+
+def test_a_value_changed_by_hand_in_a_completed_table_is_found(done_run, capsys):
+    """A return edited to another plausible number passes every range check: the table's SHA-256 in
+    config.json finds it."""
+    args, out = done_run
+    assert "sha256" in json.loads((out / "config.json").read_text())
+    lines = (out / "records.csv").read_text().splitlines()
+    fields = lines[4].split(",")
+    fields[COLUMNS_LIST.index("raw_return")] = "999.0"
+    (out / "records.csv").write_text("\n".join(lines[:4] + [",".join(fields)] + lines[5:]) + "\n")
+    code, _, err = cli([*args, "--resume"], capsys)
+    one_line_error(code, err, str(out / "records.csv"), "changed after its run completed", "delete it and rerun")
+    (out / "records.csv").unlink()
+    assert cli([*args, "--resume"], capsys)[0] == 0
 
 
 def _negative_steps(lines):
@@ -509,7 +534,37 @@ def test_replay_binds_localhost_and_checks_the_file(monkeypatch, tmp_path, capsy
     (tmp_path / "x.rrd").write_text("not a recording")
     code, _, err = cli(["replay", tmp_path / "x.rrd"], capsys)
     one_line_error(code, err, "is not a rerun recording")
+    (tmp_path / "cut.rrd").write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])  # a copy cut short
+    code, _, err = cli(["replay", tmp_path / "cut.rrd"], capsys)
+    one_line_error(code, err, "cut.rrd is incomplete", "remake it")
     assert len(calls) == 3
+
+
+def test_messages_name_the_option_the_user_gave(tmp_path, capsys):
+    code, _, err = cli(["train", *QUICK, "--record", tmp_path / "x.rrd", "--record-every", "0", "--out",
+                        tmp_path / "a"], capsys)
+    one_line_error(code, err, "record_every (--record-every) must be an integer >= 1")
+    for seed, episodes, words in (("99999999999999999999", "1", "seed must be an integer in"),
+                                  (str(2**63 - 1), "2", "seed + episodes - 1 must be at most")):
+        code, _, err = cli(["record", "--model", MODEL, "--seed", seed, "--episodes", episodes, "--out",
+                            tmp_path / "r.rrd"], capsys)
+        one_line_error(code, err, words)
+    (tmp_path / "afile").write_text("")
+    code, _, err = cli(["train", *QUICK, "--save-model", tmp_path / "afile", "--out", tmp_path / "b"], capsys)
+    one_line_error(code, err, "model_dir (--save-model)", "is not a writable folder", "give another folder")
+    code, _, err = cli(["train", *QUICK, "--out", tmp_path / "afile"], capsys)
+    one_line_error(code, err, "out_dir (--out)", "is not a writable folder")
+    code, _, err = cli(["record", "--model", ROOT / "data/maze_eta_sweep/config.json", "--out", tmp_path / "r.rrd"],
+                       capsys)
+    one_line_error(code, err, "config.json is not a file saved by torch", "save it again")
+    assert "Error:" not in err  # no Python exception text inside the line
+
+
+def test_a_full_disk_mentions_a_checkpoint_only_where_there_is_one(tmp_path, monkeypatch, capsys):
+    disk_full_after(monkeypatch, 0)  # not even config.json
+    code, _, err = cli(["train", *QUICK, "--out", tmp_path / "a"], capsys)
+    one_line_error(code, err, "No space left", "--resume")
+    assert "checkpoint" not in err
 
 
 # 12. --out '', a refused resume names the field, --threads does not block a resume -----------------------------
@@ -523,6 +578,7 @@ def test_out_and_resume_checks(done_run, capsys):
     code, _, err = cli([*args, "--resume", "--gamma", "0.5"], capsys)
     one_line_error(code, err, "gamma: saved 0.9, given 0.5")
     assert cli([*args, "--resume", "--threads", "2"], capsys)[0] == 0
+    assert cli([*args, "--resume", "--checkpoint-every", "7"], capsys)[0] == 0  # does not change results either
 
 
 # 13. The API checks what it is given ---------------------------------------------------------------------------
