@@ -21,12 +21,18 @@ The UAV study also holds the ablation parts `dqn_terminal`, `double_terminal` an
 transition (r_a, r_b) multiplied by `UAV_TERMINAL_GAIN`, MSR's typical factor on them. They ask
 whether MSR does more than scaling the terminal rewards.
 
-`python -m msr_tutorial study lunar` runs §3.3 (Fig. 8–9) on LunarLander-v3 for 2000 episodes:
-part `dqn` is DQN and DQN + MSR (η = 5) on seeds 0–4; part `eta_sweep` adds η = 1, 2, 10 on seeds
-0–2 (η = 5 and no MSR on those seeds are part `dqn`'s agents: an agent's run depends only on its
-seed). Its parts were made with checkpoint_every 0 (before LunarLander runs became resumable through
-`envs.replayable`), so an interrupted one reruns whole; they can run side by side (`--parts dqn`,
-`--parts eta_sweep`), about 45 minutes each here.
+`python -m msr_tutorial study lunar` runs §3.3 (Fig. 8–9) on LunarLander-v3 for the paper's 5000
+episodes: part `dqn` is DQN without MSR, with η = 5 and with η = 1 on seeds 0–9; part `eta_sweep`
+adds η = 2 and 10 on seeds 0–4 (no MSR and η = 5 on those seeds are part `dqn`'s agents: an
+agent's run depends only on its seed). Every agent is evaluated greedily every
+`LUNAR_EVAL_EVERY` global steps on `LUNAR_EVAL_EPISODES` held-out episodes, and a part
+checkpoints every 250 000 global steps (Box2D runs resume through `envs.replayable`).
+
+`python -m msr_tutorial study maze` is Fig. 6's η sweep (DQN without MSR and with η = 0.5, 1, 2,
+4, 8 on seeds 0–9, 600 episodes) as a study: small enough to try `--engine ray` on (`cluster`).
+
+Every study takes `seeds` and `episodes` overrides (a small version, or one chunk of a part's
+seeds); `merge_chunks` assembles a part from finished chunks, byte for byte the part run whole.
 """
 
 from __future__ import annotations
