@@ -280,10 +280,10 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
                              f"to continue it, or choose another out_dir")
         check_same_config(old["config"], config, config_path)
         if old["complete"] and records_path.exists():
-            check_digests(out, old)
             table = _completed_table(records_path, config)
             if config.eval_every:
                 _completed_evals(out / "evals.csv.gz")
+            check_digests(out, old)  # whole and well-formed, but is it the table the run wrote?
             if model_dir is None or _models_saved(config, model_dir):
                 return table
             # the models of a completed run are missing (a full disk, or --save-model added): the

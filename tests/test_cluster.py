@@ -78,6 +78,28 @@ def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tm
     _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
+def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
+    """SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
+    the same command again skips what is done, resumes the rest and ends with the local run's files."""
+    args = ["study", "maze", "--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500",
+            "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray"), "--no-progress"]
+    run = _cli(*args)
+    chunk = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep" / "seeds-1" / "eta_sweep"
+    deadline = time.monotonic() + 240
+    while not (chunk / "checkpoint.pt").exists() and time.monotonic() < deadline and run.poll() is None:
+        time.sleep(0.05)
+    run.send_signal(signal.SIGTERM)
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 143 and "terminated (SIGTERM); run the same command again" in err, err[-2000:]
+    assert not (tmp_path / "ray" / "eta_sweep").exists()  # nothing merged from an unfinished study
+    again = _cli(*args)
+    out, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err[-2000:]
+    study.run_study("maze", tmp_path / "local", progress=False, seeds=(0, 1), episodes=300, eval_episodes=3,
+                    checkpoint_every=500)
+    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+
+
 @pytest.mark.parametrize("args, message", [
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
     (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
