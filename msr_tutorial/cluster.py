@@ -22,7 +22,9 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -157,6 +159,7 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
     if todo:
         ray = _ray()
         package = str(Path(__file__).resolve().parent)
+        on_term = signal.getsignal(signal.SIGTERM)
         try:
             ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
                      log_to_driver=False, logging_level="ERROR", configure_logging=False,
@@ -164,11 +167,26 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
         except ConnectionError as e:
             raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
                              f"--address out for a local one") from None
+        terminated = []
+        if on_term is not None and threading.current_thread() is threading.main_thread():
+            def on_sigterm(signum, frame):  # Ray's driver installs its own handler, which aborts the process
+                terminated.append(signum)
+                if callable(on_term):
+                    on_term(signum, frame)
+                raise KeyboardInterrupt
+
+            signal.signal(signal.SIGTERM, on_sigterm if callable(on_term) else on_term)
         try:
             _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes, schedule, episodes,
                         checkpoint_every, chunk_seeds)
+        except KeyboardInterrupt:
+            if terminated:  # Ray turns the handler's exception into a KeyboardInterrupt: raise the caller's
+                on_term(signal.SIGTERM, None)
+            raise
         finally:
             ray.shutdown()
+            if on_term is not None and threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGTERM, on_term)
     # Every part is now complete in OUT: read back, verified and evaluated as a local run does it.
     return run_study(name, out, list(configs), progress=False, command=command, eval_episodes=eval_episodes,
                      schedule=schedule, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
