@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import io
 import os
 import shutil
 from pathlib import Path
@@ -448,16 +449,23 @@ def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = 
 def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
     """Show a recording inline in a notebook with rerun's notebook viewer (offline assets).
 
+    The file's bytes go to the viewer as they are (`rerun_notebook.Viewer.send_rrd`), so the
+    viewer opens exactly the file: one recording, in the layout (blueprint) it was saved with.
+    (Re-logging it through a recording stream, `log_file_from_path`, adds a second, empty
+    recording and loses the file's blueprint in most loads, a race.) The viewer's asset server
+    announces itself on first import; that text is swallowed, so the cell shows only the viewer.
     The viewer's data is not saved in the .ipynb; pair it with a static picture.
     """
-    rr = import_rerun()
-    from rerun.notebook import Viewer
+    from IPython.display import display
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no recording at {path}: see README, 'How data/ was made'")
-    rec = rr.RecordingStream("msr_tutorial")
-    viewer = Viewer(width=width, height=height, recording=rec)
-    viewer.display()
-    rec.log_file_from_path(path)
+    data = check_recording_file(path, complete=True).read_bytes()
+    import_rerun()  # sets RERUN_NOTEBOOK_ASSET=serve-local unless set
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        from rerun_notebook import Viewer
+    viewer = Viewer(width=width, height=height)
+    display(viewer)
+    viewer.send_rrd(data)  # queued until the viewer in the page says it is ready
     return viewer

@@ -146,6 +146,23 @@ def test_record_a_saved_model(run, tmp_path):
     assert sorted(set(stages.tolist())) == [0, 1, 2]
 
 
+def test_show_sends_the_file_itself_and_prints_nothing(run, monkeypatch, capsys):
+    """The notebook viewer gets the file's bytes as they are (its blueprint included), nothing else:
+    no recording stream of its own (an empty second source); and the cell prints nothing."""
+    import IPython.display
+
+    from msr_tutorial.record import show
+
+    shown = []
+    monkeypatch.setattr(IPython.display, "display", shown.append)
+    viewer = show(run[3].path)
+    from rerun_notebook import Viewer  # after show: its first import announces the asset server
+
+    assert isinstance(viewer, Viewer) and shown == [viewer]
+    assert viewer._event_queue == [({"type": "rrd"}, [run[3].path.read_bytes()])]  # sent when the page is ready
+    assert capsys.readouterr().out == ""
+
+
 def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
     with pytest.raises(ValueError, match="must end in .rrd"):
         Recorder(tmp_path / "x.txt")
