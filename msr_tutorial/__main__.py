@@ -215,7 +215,41 @@ def _record(args: dict) -> int:
     return 0
 
 
+WEB_VIEWER_PORT, GRPC_PORT = 9090, 9876
+"""The ports of `replay --web` (rerun's defaults), fixed so that the printed address is the one it serves."""
+
+WEB_VIEWER_OPTIONS = "&hide_welcome_screen&persist=0"
+"""Query options of rerun's web viewer page: no welcome screen (it fetches rerun's examples list from the
+web) and no state kept from an earlier visit, so the file's own layout (blueprint) shows every time. The
+page still asks the web for a font, rerun's latest release and rerun's usage statistics: rerun 0.41's page
+has no option against these; blocked, they change nothing."""
+
+
+def web_viewer_url(bind: str) -> str:
+    """The address of `replay --web`'s viewer, with the recording's stream and `WEB_VIEWER_OPTIONS`."""
+    from urllib.parse import quote
+
+    host = "localhost" if bind in ("0.0.0.0", "::") else bind
+    stream = quote(f"rerun+http://{host}:{GRPC_PORT}/proxy", safe="")
+    return f"http://{host}:{WEB_VIEWER_PORT}/?url={stream}{WEB_VIEWER_OPTIONS}"
+
+
+def rerun_binary() -> str:
+    """The viewer program of the rerun-sdk wheel. Run directly, not through `python -m rerun`: that is a
+    wrapper process, and terminating it would leave the viewer (and its servers) running."""
+    from pathlib import Path
+
+    import rerun_cli
+
+    here = Path(rerun_cli.__file__).parent
+    bundled = here / "Rerun.app" / "Contents" / "MacOS" / "Rerun"
+    if sys.platform == "darwin" and bundled.exists():
+        return str(bundled)
+    return str(here / ("rerun.exe" if sys.platform.startswith("win") else "rerun"))
+
+
 def _replay(args: dict) -> int:
+    import os
     import subprocess
     from pathlib import Path
 
@@ -223,9 +257,14 @@ def _replay(args: dict) -> int:
 
     path = Path(args["file"])
     check_recording_file(path)
-    web = ["--serve-web", "--bind", args["bind"]] if args["web"] else []
-    cmd = [sys.executable, "-m", "rerun", *web, str(path)]
-    viewer = subprocess.Popen(cmd)
+    env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "warn")}  # no INFO lines, only problems
+    if args["web"]:
+        cmd = [rerun_binary(), "--web-viewer-port", str(WEB_VIEWER_PORT), "--port", str(GRPC_PORT),
+               "--serve-web", "--bind", args["bind"], str(path)]
+        print(f"rerun's web viewer: {web_viewer_url(args['bind'])}  (Ctrl-C stops it)", flush=True)
+    else:
+        cmd = [rerun_binary(), str(path)]
+    viewer = subprocess.Popen(cmd, env=env)
     try:
         return viewer.wait()
     finally:  # Ctrl-C or SIGTERM here: close the viewer too, so no server is left listening

@@ -475,8 +475,9 @@ class FakeViewer:
     def __init__(self, calls, interrupt=False):
         self.calls, self.interrupt, self.terminated = calls, interrupt, False
 
-    def __call__(self, cmd):
+    def __call__(self, cmd, **kwargs):
         self.calls.append(cmd)
+        self.kwargs = kwargs
         return self
 
     def wait(self, timeout=None):
@@ -510,6 +511,23 @@ def test_replay_binds_localhost_and_checks_the_file(monkeypatch, tmp_path, capsy
     code, _, err = cli(["replay", tmp_path / "x.rrd"], capsys)
     one_line_error(code, err, "is not a rerun recording")
     assert len(calls) == 3
+
+
+def test_replay_web_prints_one_line_and_runs_the_viewer_itself(monkeypatch, capsys):
+    """One line: the viewer's address with its options (no welcome screen, no saved state); rerun's own
+    INFO lines off; the viewer binary started directly (terminating a `python -m rerun` wrapper would
+    leave the viewer running)."""
+    from msr_tutorial.__main__ import WEB_VIEWER_OPTIONS, rerun_binary
+
+    calls = []
+    viewer = FakeViewer(calls)
+    monkeypatch.setattr(subprocess, "Popen", viewer)
+    monkeypatch.delenv("RUST_LOG", raising=False)
+    code, out, _ = cli(["replay", "--web", ROOT / "data/recordings/maze_dqn_msr.rrd"], capsys)
+    assert code == 0 and out.count("\n") == 1
+    assert "http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy" + WEB_VIEWER_OPTIONS in out
+    assert calls[-1][0] == rerun_binary() and Path(rerun_binary()).is_file()
+    assert viewer.kwargs["env"]["RUST_LOG"] == "warn"
 
 
 # 12. --out '', a refused resume names the field, --threads does not block a resume -----------------------------
