@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test bench bench-ray data uav-calibration uav-study lunar-study venv clean
+.PHONY: lab test strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -25,6 +25,11 @@ lab: $(STAMP)
 # NBVAL_CHECK_OUTPUT are compared).
 test: $(STAMP)
 	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
+
+# Before committing a notebook: remove the saved widget state and the outputs that only make sense live
+# (they point at the last session's ports; msr_tutorial/nbclean.py says what exactly; a test checks).
+strip-notebooks: $(STAMP)
+	$(PY) -m msr_tutorial.nbclean $(wildcard notebooks/*.ipynb notebooks/*/*.ipynb)
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
