@@ -451,6 +451,8 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
 
     The file's bytes go to the viewer as they are (`rerun_notebook.Viewer.send_rrd`), so the
     viewer opens exactly the file: one recording, in the layout (blueprint) it was saved with.
+    They are sent whenever a view of the viewer in the page says it is ready, so a view that the
+    page draws anew (JupyterLab may) is not left empty.
     (Re-logging it through a recording stream, `log_file_from_path`, adds a second, empty
     recording and loses the file's blueprint in most loads, a race.) The viewer's asset server
     announces itself on first import; that text is swallowed, so the cell shows only the viewer.
@@ -466,6 +468,11 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         from rerun_notebook import Viewer
     viewer = Viewer(width=width, height=height)
+
+    def send_file(widget, content, buffers):
+        if content == "ready":  # a view of the viewer has started in the page (again, if it was redrawn)
+            widget.send_rrd(data)
+
+    viewer.on_msg(send_file)
     display(viewer)
-    viewer.send_rrd(data)  # queued until the viewer in the page says it is ready
     return viewer

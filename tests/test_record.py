@@ -159,7 +159,11 @@ def test_show_sends_the_file_itself_and_prints_nothing(run, monkeypatch, capsys)
     from rerun_notebook import Viewer  # after show: its first import announces the asset server
 
     assert isinstance(viewer, Viewer) and shown == [viewer]
-    assert viewer._event_queue == [({"type": "rrd"}, [run[3].path.read_bytes()])]  # sent when the page is ready
+    sent = []
+    monkeypatch.setattr(Viewer, "send", lambda self, content, buffers=None: sent.append((content, buffers)))
+    for _ in range(2):  # the page says "ready" (again when it redraws the view)
+        viewer._handle_custom_msg("ready", [])
+    assert sent == [({"type": "rrd"}, [run[3].path.read_bytes()])] * 2
     assert capsys.readouterr().out == ""
 
 
