@@ -1,0 +1,238 @@
+"""What a student sees: notebooks 02 and 00 opened, run and used in a real browser (see conftest).
+
+Screenshots (tests/browser/screenshots/):
+- `02_eta_before.png`, `02_eta_after.png`: the η explorer before and after one → key on its slider;
+  asserted: the pictures differ, the slider's readout goes from 2.00 to 2.38.
+- `02_sequence_before.png`, `02_sequence_after.png`: the reward-sequence explorer before and after
+  four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1.00, and the title of the
+  figure the picture is drawn from says η = 1 and another count of modified transitions.
+- `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
+  see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import time
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+RUN_TIMEOUT_S = 150
+SHOTS = Path(__file__).parent / "screenshots"
+
+
+def open_notebook(page, lab, name: str):
+    """Open `name` in JupyterLab (a fresh workspace) and wait for its kernel; check what shows before
+    anything runs."""
+    page.goto(lab.url(f"lab/tree/{name}") + "&reset")
+    page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=60_000)
+    idle = page.get_by_text("Python (msr-tutorial) | Idle")
+    select = page.get_by_role("button", name="Select", exact=True)  # JupyterLab asks when it is slow
+    wait_for(lambda: idle.is_visible() or select.is_visible(), "the kernel", timeout=90)
+    if select.is_visible():
+        select.click()
+        idle.wait_for(timeout=90_000)
+    text = page.locator(".jp-Notebook").inner_text()
+    for stale in ("VBox(children=", "Viewer object at 0x", "Error displaying widget"):  # saved widget leftovers
+        assert stale not in text, f"{name} shows {stale!r} before it runs"
+
+
+def run_all(page, name: str):
+    """Clear the saved outputs (Edit menu), Run → Run All Cells, and wait until every code cell has
+    run; no cell may raise."""
+    page.get_by_role("menuitem", name="Edit", exact=True).click()
+    page.get_by_role("menuitem", name="Clear Outputs of All Cells", exact=True).click()
+    prompts = page.locator(".jp-CodeCell .jp-InputArea-prompt")
+    wait_for(lambda: all(t.strip() == "[ ]:" for t in prompts.all_text_contents()), "the outputs to clear")
+    page.get_by_role("menuitem", name="Run", exact=True).click()
+    page.get_by_role("menuitem", name="Run All Cells", exact=True).click()
+    deadline = time.time() + RUN_TIMEOUT_S
+    while True:
+        texts = prompts.all_text_contents()
+        if texts and all(re.fullmatch(r"\[\d+\]:", t.strip()) for t in texts):
+            break
+        assert time.time() < deadline, f"{name} did not finish in {RUN_TIMEOUT_S} s: prompts {texts}"
+        time.sleep(1)
+    errors = page.locator(".jp-OutputArea-output[data-mime-type='application/vnd.jupyter.stderr']")
+    tracebacks = [t for t in errors.all_inner_texts() if "Traceback" in t]
+    assert tracebacks == [], f"{name}: a cell raised: {tracebacks[0][:500]}"
+
+
+def code_cell(page, source: str):
+    """The code cell whose text contains `source`, scrolled into view."""
+    cell = page.locator(".jp-CodeCell").filter(has_text=source)
+    assert cell.count() == 1, f"{cell.count()} cells contain {source!r}"
+    cell.scroll_into_view_if_needed()
+    return cell
+
+
+def pixels(locator, path) -> np.ndarray:
+    locator.scroll_into_view_if_needed()
+    png = locator.screenshot(path=str(path))
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def changed(a: np.ndarray, b: np.ndarray) -> float:
+    """Share of pixels that differ (pictures of different sizes differ everywhere)."""
+    return 1.0 if a.shape != b.shape else float((np.abs(a - b).sum(axis=2) > 30).mean())
+
+
+def wait_for(predicate, what: str, timeout: float = 20.0, every: float = 0.5):
+    deadline = time.time() + timeout
+    while not (value := predicate()):
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(every)
+    return value
+
+
+SEQUENCE_TITLES = ("import gc, matplotlib.figure as mf; print(*sorted({ax.get_title() for f in gc.get_objects() "
+                   "if isinstance(f, mf.Figure) for ax in f.axes if 'transitions modified' in ax.get_title()}), "
+                   "sep=chr(10))")
+"""The titles of the reward-sequence plots in the kernel: a plot's title is drawn into its picture,
+which the page cannot read, so the test asks the figure the picture was drawn from."""
+
+
+def run_new_cell(page, code: str) -> str:
+    """Add a cell at the end (as a student would: select the last cell, B), run `code` in it, and
+    return what it printed."""
+    last = page.locator(".jp-Notebook .jp-Cell").last
+    last.scroll_into_view_if_needed()
+    last.locator(".jp-InputPrompt").click()
+    page.keyboard.press("Escape")
+    page.keyboard.press("b")
+    page.keyboard.press("Enter")
+    page.keyboard.insert_text(code)
+    page.keyboard.press("Shift+Enter")
+    cell = page.locator(".jp-Notebook .jp-CodeCell").filter(has_text=code[:30]).last
+    output = cell.locator(".jp-OutputArea-output")
+    output.first.wait_for(timeout=30_000)
+    return output.first.inner_text()
+
+
+def test_02_sliders_redraw_the_plots(page, lab):
+    p = page.page
+    open_notebook(p, lab, "02_arctan_eta_explorer.ipynb")
+    run_all(p, "02")
+
+    cell = code_cell(p, "eta_explorer(eta=2.0)")
+    readout = cell.locator(".widget-readout")
+    plot = cell.locator(".widget-vbox .jp-OutputArea img")
+    plot.scroll_into_view_if_needed()
+    assert readout.inner_text().strip() == "2.00"
+    before = pixels(plot, SHOTS / "02_eta_before.png")
+    cell.locator(".noUi-handle").focus()
+    p.keyboard.press("ArrowRight")
+    wait_for(lambda: readout.inner_text().strip() == "2.38", "the η readout to move to 2.38")
+    time.sleep(1.5)  # the redraw
+    after = pixels(plot, SHOTS / "02_eta_after.png")
+    assert changed(before, after) > 0.001, "the η explorer's plot did not change"
+
+    cell = code_cell(p, "sequence_explorer(sequences, eta=2.0)")
+    readout = cell.locator(".widget-readout")
+    plot = cell.locator(".widget-vbox .jp-OutputArea img")
+    plot.scroll_into_view_if_needed()
+    before = pixels(plot, SHOTS / "02_sequence_before.png")
+    cell.locator(".noUi-handle").focus()
+    for _ in range(4):  # 2**(1 - 4 * 0.25): η = 1
+        p.keyboard.press("ArrowLeft")
+    wait_for(lambda: readout.inner_text().strip() == "1.00", "the η readout to move to 1.00")
+    time.sleep(1.5)
+    after = pixels(plot, SHOTS / "02_sequence_after.png")
+    assert changed(before, after) > 0.001, "the sequence explorer's plot did not change"
+    # its title changed with η, and so did its count (the static plot above keeps "maze, greedy η = 2")
+    titles = run_new_cell(p, SEQUENCE_TITLES).splitlines()
+    old = [t for t in titles if t.startswith("maze, greedy η = 2:")]
+    new = [t for t in titles if t.startswith("maze, greedy η = 1:")]
+    assert len(old) == 1 and len(new) == 1, titles
+    count = re.compile(r"(\d+) of (\d+) transitions modified")
+    (k_old, n_old), (k_new, n_new) = count.search(old[0]).groups(), count.search(new[0]).groups()
+    assert n_old == n_new and k_old != k_new, (old, new)
+
+    assert page.own_errors() == []
+
+
+EXPOSE_VIEWERS = """
+;(() => {
+  const start = WebViewer.prototype.start;
+  WebViewer.prototype.start = function (...args) {
+    (window.__rerun_viewers ||= []).push(this);
+    return start.apply(this, args);
+  };
+})();
+"""
+"""Appended to rerun_notebook's widget.js as the page loads it (the module's code is unchanged): every
+viewer it starts is kept in `window.__rerun_viewers`, so the test can ask it what it shows."""
+
+VIEWER_STATE = """async () => {
+  const viewers = window.__rerun_viewers || [];
+  if (!viewers.length) return {viewers: 0};
+  const viewer = viewers[viewers.length - 1];  // the latest view (JupyterLab may draw an output anew)
+  try {
+    const state = await viewer.get_state();
+    const blueprint = await viewer.get_blueprint();
+    return {viewers: viewers.length, state: JSON.parse(JSON.stringify(state, (k, v) => typeof v === 'bigint' ? String(v) : v)),
+            blueprint: JSON.parse(JSON.stringify(blueprint, (k, v) => typeof v === 'bigint' ? String(v) : v))};
+  } catch (e) {
+    return {viewers: viewers.length, error: String(e)};
+  }
+}"""
+
+
+def test_00_viewer_shows_the_files_blueprint(page, lab):
+    """Notebook 00's inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout saved
+    with it (`record.make_blueprint`), as one recording.
+
+    How the assertion tells the two apart: the test asks the viewer itself, through rerun's web viewer
+    API (`WebViewer.get_state`, `get_blueprint`: "the blueprint of what is on screen"), which views
+    and containers it shows. The file's blueprint has two tabs named "rollouts (timeline: frame)" and
+    "training (timeline: episode)" and five views with our names ("reward: raw vs MSR", "Q(s, ·)", ...);
+    rerun's automatic layout, which a lost blueprint falls back to, has no such names (its containers
+    are unnamed, its views are named after entity paths) and a view per entity group (13 here).
+    The old `show` (re-logging the file through a recording stream with `log_file_from_path`) failed
+    this test: the automatic grid of 13 views, no tab names, and a second, empty recording.
+    """
+    p = page.page
+
+    def expose(route):
+        response = route.fetch()
+        route.fulfill(response=response, body=response.text() + EXPOSE_VIEWERS)
+
+    p.route("**/widget.js", expose)
+    open_notebook(p, lab, "00_start_here.ipynb")
+    run_all(p, "00")
+
+    cell = code_cell(p, "viewer = show(recording)")
+    assert "asset server" not in cell.inner_text() and "Serving rerun" not in cell.inner_text()
+    canvas = cell.locator(".rerun_notebook canvas")
+    canvas.wait_for(timeout=60_000)
+
+    def shown():
+        got = p.evaluate(VIEWER_STATE)
+        views = got.get("state", {}).get("views", [])
+        return got if views and got.get("state", {}).get("recordings") else None
+
+    got = wait_for(shown, "the viewer to show the recording", timeout=120, every=2)
+    time.sleep(3)  # let it settle: a lost blueprint is replaced by the automatic one within frames
+    got = p.evaluate(VIEWER_STATE)
+    cell.locator(".rerun_notebook").screenshot(path=str(SHOTS / "00_viewer.png"))
+    (SHOTS / "00_viewer_state.json").write_text(json.dumps(got, indent=1, ensure_ascii=False))
+    state, blueprint = got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
+    names = sorted(v.get("name") or "" for v in state["views"])
+    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
+    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
+    assert len(state["views"]) == 5, names
+    assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    assert page.own_errors() == []
+
+
+@pytest.fixture(autouse=True)
+def _timing(request):
+    start = time.time()
+    yield
+    print(f"{request.node.name}: {time.time() - start:.0f} s")
