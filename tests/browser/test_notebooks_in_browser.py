@@ -16,7 +16,6 @@ import io
 import json
 import re
 import time
-
 from pathlib import Path
 
 import numpy as np
@@ -176,8 +175,8 @@ VIEWER_STATE = """async () => {
   try {
     const state = await viewer.get_state();
     const blueprint = await viewer.get_blueprint();
-    return {viewers: viewers.length, state: JSON.parse(JSON.stringify(state, (k, v) => typeof v === 'bigint' ? String(v) : v)),
-            blueprint: JSON.parse(JSON.stringify(blueprint, (k, v) => typeof v === 'bigint' ? String(v) : v))};
+    const plain = (x) => JSON.parse(JSON.stringify(x, (k, v) => typeof v === 'bigint' ? String(v) : v));
+    return {viewers: viewers.length, state: plain(state), blueprint: plain(blueprint)};
   } catch (e) {
     return {viewers: viewers.length, error: String(e)};
   }
