@@ -34,9 +34,11 @@ NOT_NEEDED = {
 """Requests to other machines that a page makes but does not need: aborted like the others, reported,
 not failed on. Any other is a failure."""
 
-if not Path(CHROMIUM).exists():  # .ci/run installs it (apt-get install chromium)
+if not Path(CHROMIUM).exists():  # .ci/run installs it; elsewhere: apt-get install chromium
+    if os.environ.get("CI"):
+        raise RuntimeError(f"no Chromium at {CHROMIUM}: .ci/run should have installed it (apt-get install chromium)")
     pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium", allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api")
+from playwright import sync_api  # noqa: E402  (environment.txt pins it)
 
 
 def _free_port() -> int:

@@ -191,10 +191,12 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     API (`WebViewer.get_state`, `get_blueprint`: "the blueprint of what is on screen"), which views
     and containers it shows. The file's blueprint has two tabs named "rollouts (timeline: frame)" and
     "training (timeline: episode)" and five views with our names ("reward: raw vs MSR", "Q(s, ·)", ...);
-    rerun's automatic layout, which a lost blueprint falls back to, has no such names (its containers
-    are unnamed, its views are named after entity paths) and a view per entity group (13 here).
+    rerun's automatic layout, which a lost blueprint falls back to, has no such names (one unnamed grid
+    container; views named after entity paths, "…/charts/hit_rate") and a view per entity group.
     The old `show` (re-logging the file through a recording stream with `log_file_from_path`) failed
-    this test: the automatic grid of 13 views, no tab names, and a second, empty recording.
+    this test in both runs tried: once on the blueprint (the automatic grid, 10 views named after entity
+    paths, no tab names), once, when that load won the race for the blueprint, on the second, empty
+    recording in the viewer's sources.
     """
     p = page.page
 
