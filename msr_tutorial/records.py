@@ -226,6 +226,9 @@ def read_table(path: str | os.PathLike, columns: Mapping, what: str = "record ta
     header = list(raw.columns)
     if header != list(columns):
         raise ValueError(f"{path} is not the expected {what}: columns {header}, expected {list(columns)}")
+    for c, typ in columns.items():  # pandas writes NaN as an empty field: read it back as NaN
+        if typ is float:
+            raw[c] = raw[c].mask(raw[c] == "", "nan")
     empty = (raw == "").to_numpy()
     if empty.any():
         k, j = np.argwhere(empty)[0]

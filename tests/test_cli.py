@@ -41,7 +41,7 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
     (tmp_path / "f").write_text("")
     with pytest.raises(SystemExit) as e:
         main(["train", "--out", str(tmp_path / "f" / "x"), *QUICK])
-    assert e.value.code == 2 and "not writable" in capsys.readouterr().err
+    assert e.value.code == 2 and "is not a writable folder" in capsys.readouterr().err
 
 
 def test_update_autograd_from_the_command_line(tmp_path):

@@ -200,3 +200,18 @@ def test_evaluation_table_round_trip_and_summary(tmp_path):
     assert "solved_share" not in eval_summary(table)
     write_table(tmp_path / "t.csv", {"a": np.arange(2)}, ["a"])  # a plain dict of columns writes too
     assert (tmp_path / "t.csv").read_text() == "a\n0\n1\n"
+
+
+def test_a_table_saved_again_by_pandas_reads_back(tmp_path):
+    """pandas writes NaN (eta without MSR) as an empty field; it reads back as NaN, not as a short row."""
+    import pandas as pd
+
+    from msr_tutorial import Config, read_records, train, write_records
+
+    table = train(Config(seeds=(0,), msr=True, baseline=True, episodes=3, learning_starts=20, hidden=(8,)),
+                  progress=False)
+    write_records(tmp_path / "r.csv", table)
+    pd.read_csv(tmp_path / "r.csv").to_csv(tmp_path / "again.csv", index=False)
+    assert "dqn_s0,0,dqn,0,," in (tmp_path / "again.csv").read_text()  # the empty eta
+    back = read_records(tmp_path / "again.csv")
+    assert back["eta"].isna().sum() == 3 and back["raw_return"].equals(table["raw_return"])

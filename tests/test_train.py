@@ -115,7 +115,7 @@ def test_bad_config_names_the_parameter(kwargs, name):
 def test_unwritable_out_dir(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    with pytest.raises(ValueError, match="not writable"):
+    with pytest.raises(ValueError, match="is not a writable folder"):
         train(Config(**QUICK), blocker / "sub", progress=False)
 
 
