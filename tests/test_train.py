@@ -191,7 +191,7 @@ def test_checkpoint_of_another_version_or_damaged_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="written by another version of msr_tutorial"):
         train(config, tmp_path, resume=True, progress=False)
     ckpt.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="cannot be read .*delete it to start the run afresh"):
+    with pytest.raises(ValueError, match="is not a file saved by torch.*delete it to start the run afresh"):
         train(config, tmp_path, resume=True, progress=False)
 
 
