@@ -94,11 +94,12 @@ def _write_missing(folder: Path, files: dict[str, bytes]) -> None:
 
 
 def _complete(folder: Path) -> bool:
-    import json
+    """Whether `folder` holds a finished run (a missing or unreadable config.json: not finished)."""
+    from .train import read_run_config
 
     try:
-        return json.loads((folder / "config.json").read_text()).get("complete") is True
-    except (OSError, ValueError, AttributeError):
+        return read_run_config(folder / "config.json")["complete"]
+    except (OSError, ValueError):
         return False
 
 
@@ -200,7 +201,7 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
     size = chunk_seeds or max(1, math.ceil(max(len(configs[p].seeds) for p in todo)
                                            / max(1, int(ray.cluster_resources().get("CPU", 1)))))
     reporter = Progress.remote()
-    jobs, folders = {}, {part: [] for part in todo}
+    jobs, folders, done_before = {}, {part: [] for part in todo}, 0
     for part in todo:
         for chunk in chunks_of(configs[part].seeds, size):
             root = out / CHUNKS / part_folder(name, schedule, part) / _chunk_name(chunk)
@@ -208,14 +209,14 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
             folder = root / part_folder(name, schedule, part)
             folders[part].append(folder)
             if _complete(folder):
+                done_before += len(configs[part].agents()) // len(configs[part].seeds) * len(chunk) \
+                    * configs[part].episodes
                 continue  # a finished chunk of an interrupted study
             chunk_command = _chunk_command(name, part, chunk, root, schedule, episodes, eval_episodes)
             ref = run_chunk.remote(name, str(root), part, chunk, schedule, eval_episodes, episodes,
                                    checkpoint_every, chunk_command, reporter)
             jobs[ref] = folder
     total = sum(len(c.agents()) * c.episodes for p, c in configs.items() if p in todo)
-    done_before = sum(len(configs[p].agents()) // len(configs[p].seeds) * len(_seeds_in(f)) * configs[p].episodes
-                      for p in todo for f in folders[p] if _complete(f))
     bar = tqdm(total=total, initial=done_before, desc=f"{name} on Ray x{len(jobs)} chunks", unit="ep",
                disable=not progress)
     pending = list(jobs)
@@ -255,9 +256,3 @@ def _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -
     args += ["--schedule", schedule] if schedule else []
     args += ["--episodes", str(episodes)] if episodes is not None else []
     return shlex.join(args + ["--eval-episodes", str(eval_episodes), "--out", str(root)])
-
-
-def _seeds_in(folder: Path) -> list:
-    import json
-
-    return json.loads((folder / "config.json").read_text())["config"]["seeds"]

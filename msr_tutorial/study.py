@@ -239,8 +239,10 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
 
     chunks, out = [Path(c) for c in chunks], Path(out_dir)
     seen: list[int] = []
+    made_from = []  # the chunks' commands
     for c in chunks:
         saved = read_run_config(c / "config.json")
+        made_from.append(saved["command"])
         if not saved["complete"]:
             raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
         check_digests(c, saved)
@@ -275,7 +277,6 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
             state = read_checked(path, "model file", fix)
             state["config"] = dataclasses.asdict(config)  # the part's config: the agent is the same
             write_checked(out / "models" / path.name, state)
-    made_from = [read_run_config(c / "config.json")["command"] for c in chunks]
     tables = ["records.csv.gz"] + (["evals.csv.gz"] if config.eval_every else [])
     meta = {"config": dataclasses.asdict(config), "command": command, "complete": True,
             "sha256": digests(out, tables), "chunks": made_from}
