@@ -218,7 +218,8 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
         views = got.get("state", {}).get("views", [])
         return got if views and got.get("state", {}).get("recordings") else None
 
-    got = wait_for(shown, "the viewer to show the recording", timeout=240, every=2)  # slow on a loaded machine (120 s timed out once)
+    # up to 240 s: 120 s ran out once on a loaded machine
+    got = wait_for(shown, "the viewer to show the recording", timeout=240, every=2)
     time.sleep(3)  # let it settle: a lost blueprint is replaced by the automatic one within frames
     got = p.evaluate(VIEWER_STATE)
     cell.locator(".rerun_notebook").screenshot(path=str(SHOTS / "00_viewer.png"))
