@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
+.PHONY: lab test exercises strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -30,6 +30,11 @@ test: $(STAMP)
 # (they point at the last session's ports; msr_tutorial/nbclean.py says what exactly; a test checks).
 strip-notebooks: $(STAMP)
 	$(PY) -m msr_tutorial.nbclean $(wildcard notebooks/*.ipynb notebooks/*/*.ipynb)
+
+# The exercise cells of every notebook and notebooks/solutions/ are written from msr_tutorial/exercises.py
+# (a test checks that they match it).
+exercises: $(STAMP)
+	$(PY) -m msr_tutorial.exercises $(wildcard notebooks/[0-9]*.ipynb)
 
 # data/: every file there is made by one of these commands (see README, "How data/ was made").
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
