@@ -150,16 +150,20 @@ def plot_uav_rollout(rollout: dict, spec=None, axes=None, title: str = ""):
     return axes
 
 
-def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str = ""):
+def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str = "", label: str = ""):
     """`n_frames` frames of one LunarLander rollout and its raw vs MSR rewards.
 
-    `rollout`: a dict from `record.rollouts_from_recording(..., frames=True)`.
+    `rollout`: a dict from `record.rollouts_from_recording(..., frames=True)`. The title (by
+    default the stage, return and length, after `label` if given) goes above the frames when
+    this function makes the figure, so that a column of such figures reads one title, its frames,
+    its rewards; with `axes` given, on the reward plot.
     """
     import matplotlib.pyplot as plt
 
     if "frames" not in rollout:
         raise ValueError("rollout has no frames: read it with rollouts_from_recording(..., frames=True)")
     n_frames = checks.count(n_frames, "n_frames")
+    fig = None
     if axes is None:
         fig = plt.figure(figsize=(13, 5.5))
         grid = fig.add_gridspec(2, n_frames, height_ratios=[1, 1.3])
@@ -170,6 +174,11 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
         ax.set_title(f"step {int(rollout['frame_steps'][k])}", fontsize=9)
         ax.axis("off")
     plot_reward_series(axes[n_frames], rollout)
-    axes[n_frames].set_title(title or f"greedy episode after {rollout['episode']} episodes: "
-                                      f"return {np.sum(rollout['raw']):.1f} in {len(rollout['raw'])} steps")
+    title = title or (f"greedy episode after {rollout['episode']} episodes: "
+                      f"return {np.sum(rollout['raw']):.1f} in {len(rollout['raw'])} steps")
+    title = f"{label}: {title}" if label else title
+    if fig is not None:
+        fig.suptitle(title)
+    else:
+        axes[n_frames].set_title(title)
     return axes

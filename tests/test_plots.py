@@ -39,7 +39,10 @@ def test_lunar_picture_shows_evenly_spaced_frames():
     axes = plot_lunar_rollout(r, n_frames=3)
     assert [ax.get_title() for ax in axes[:3]] == ["step 0", "step 8", "step 13"]
     assert [int(ax.images[0].get_array()[0, 0, 0]) for ax in axes[:3]] == [0, 2, 4]  # frames 0, 2 and 4 shown
-    assert "return" in axes[3].get_title()
+    assert "return" in axes[3].figure.get_suptitle() and axes[3].get_title() == ""  # the title above the frames
+    fig, grid = plt.subplots(1, 4)
+    plot_lunar_rollout(r, n_frames=3, axes=list(grid), label="DQN")
+    assert grid[3].get_title().startswith("DQN: greedy episode after")
     plt.close("all")
 
 
