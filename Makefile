@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
+.PHONY: lab test doctor strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
 
 venv: $(STAMP)
 
@@ -20,6 +20,10 @@ $(STAMP): environment.txt pyproject.toml
 lab: $(STAMP)
 	cd notebooks && RERUN_NOTEBOOK_ASSET=serve-local ../$(VENV)/bin/jupyter lab \
 		$(if $(filter 0,$(shell id -u)),--allow-root) 00_start_here.ipynb
+
+# The pre-flight checklist: versions, the kernel, data/, the viewer's offline assets, the widgets' front end.
+doctor: $(STAMP)
+	$(PY) -m msr_tutorial doctor
 
 # Unit tests, then every notebook top to bottom in quick mode (nbval, lax: only cells marked
 # NBVAL_CHECK_OUTPUT are compared).

@@ -1,4 +1,4 @@
-"""Command line: `python -m msr_tutorial train ...` (see `--help`).
+"""Command line: `python -m msr_tutorial train ...` (see `--help`); `doctor` checks the machine first.
 
 Every `Config` field is a flag, with its docstring as the help text. Bad arguments, damaged
 files and a full disk print a one-line message and exit with status 2; Ctrl-C (exit 130) and
@@ -153,6 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                    help="with --web: the address the viewer's servers listen on (default: 127.0.0.1, this machine "
                         "only; 0.0.0.0 lets anyone on the network connect)")
+
+    sub.add_parser("doctor", help="pre-flight checklist: Python and package versions, the Jupyter kernel, data/, "
+                                  "the viewer's offline assets, the widgets' front end",
+                   description="Check this machine for the notebooks: one line per check (ok or FAIL, with how to "
+                               "fix it); exit status 1 if any fails.")
     return parser
 
 
@@ -279,6 +284,7 @@ INTERRUPTED = {
              "last checkpoint",
     "record": "no recording was written; run the same command again",
     "replay": "the viewer was closed",
+    "doctor": "run it again to see every check",
 }
 """What an interrupted command tells its user, per command."""
 
@@ -313,6 +319,9 @@ def _run(parser, command: str, args: dict, argv) -> int:
             return _train(args, argv)
         if command == "record":
             return _record(args)
+        if command == "doctor":
+            from .doctor import report
+            return report()
         if command == "study":
             from .study import run_study
             if args["out"] is not None and not args["out"].strip():
