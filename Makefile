@@ -5,14 +5,18 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 KERNEL := msr-tutorial
 
-.PHONY: lab test doctor strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv clean
+# WHEELHOUSE=DIR: install from the wheels in DIR only (made by `make wheelhouse`), no network.
+WHEELHOUSE ?=
+OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
+
+.PHONY: lab test doctor strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv wheelhouse clean
 
 venv: $(STAMP)
 
 $(STAMP): environment.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet -r environment.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m pip install --quiet $(OFFLINE) -r environment.txt
+	$(PY) -m pip install --quiet $(OFFLINE) --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (msr-tutorial)"
 	touch $(STAMP)
 
@@ -105,6 +109,20 @@ bench: $(STAMP)
 # One study part (the maze's) with --engine local against --engine ray on this machine's cores.
 bench-ray: $(STAMP)
 	$(PY) bench/ray_scaling.py
+
+# For a room without internet: every wheel of environment.txt (with their dependencies; setuptools, which
+# the editable install builds with, is pinned there too) for this platform and CPython 3.11, in wheelhouse/
+# (about 0.7 GB: a USB stick). Then, offline: `make lab WHEELHOUSE=wheelhouse` (or `make test ...`).
+# torch must be the CPU build: pip takes it from where `pip install` does (here the local find-links of
+# pip's config); elsewhere give its index: make wheelhouse TORCH_INDEX=https://download.pytorch.org/whl/cpu
+TORCH_INDEX ?=
+wheelhouse:
+	$(PYTHON) -m pip download --quiet --dest wheelhouse --only-binary=:all: --python-version 3.11 \
+		$(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) -r environment.txt
+	@if ls wheelhouse | grep -qiE '^(nvidia_|triton-)'; then \
+		echo "wheelhouse/ holds CUDA wheels (nvidia-*, triton): torch is not the CPU build; delete wheelhouse/" \
+			"and rerun with TORCH_INDEX=https://download.pytorch.org/whl/cpu" >&2; exit 1; fi
+	@echo "wheelhouse/: $$(ls wheelhouse | wc -l) wheels, $$(du -sh wheelhouse | cut -f1)"
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
