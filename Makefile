@@ -72,9 +72,10 @@ uav-study: | $(STAMP)
 	$(PY) -m msr_tutorial study uav --schedule short --out data/uav_study --no-progress
 	$(PY) -m msr_tutorial study uav --schedule long --out data/uav_study --no-progress
 
-# LunarLander (§3.3, Fig. 8-9): DQN ± MSR (η = 5), seeds 0-4, and η = 1, 2, 10 on seeds 0-2, 2000 episodes
-# (about 45 minutes a part; Box2D cannot checkpoint, so an interrupted part reruns whole; the parts can
-# run side by side: --parts dqn and --parts eta_sweep).
+# LunarLander (§3.3, Fig. 8-9), at the paper's length: 5000 episodes; part dqn = no MSR, η = 5 and η = 1 on
+# seeds 0-9, part eta_sweep = η = 2 and 10 on seeds 0-4; a checkpoint every 250000 steps (an interrupted part
+# resumes); the parts (or seed chunks: --seeds 0-4 and 5-9, then --merge-chunks) can run side by side.
+# Hours per part on a 2-core machine (README, "How data/ was made").
 lunar-study: | $(STAMP)
 	$(PY) -m msr_tutorial study lunar --out data/lunar_study --no-progress
 
