@@ -6,6 +6,10 @@ Screenshots (tests/browser/screenshots/):
 - `02_sequence_before.png`, `02_sequence_after.png`: the reward-sequence explorer before and after
   four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1.00, and the title of the
   figure the picture is drawn from says η = 1 and another count of modified transitions.
+- `00_doctor.png`: notebook 00's first code cell, `doctor.report()`; asserted: all 12 checks passed
+  in the browser's kernel.
+- `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
+  and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
   see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
 """
@@ -183,6 +187,31 @@ VIEWER_STATE = """async () => {
 }"""
 
 
+SALTATION_X = ("def saltation_x(r_t, r_prev, sigma=1e-8): return ((r_t + sigma) - (r_prev + sigma)) "
+               "/ min(abs(r_t + sigma), abs(r_prev + sigma)) + np.sign(r_t - r_prev)")
+"""A right answer to exercise 00.1 on one line (the editor indents typed newlines)."""
+
+
+def student_solves_an_exercise(p):
+    """Exercise 00.1 as a student does it: the check says the stub is not written yet; replace the
+    stub's text in the editor, Shift+Enter twice (the stub, then its check), and the check passes."""
+    check_cell = code_cell(p, 'check("00.1", saltation_x)')
+    assert "not written yet" in check_cell.inner_text(), check_cell.inner_text()
+    cells = p.locator(".jp-CodeCell")
+    k = [i for i, t in enumerate(cells.all_inner_texts()) if 'NotImplementedError("write saltation_x")' in t]
+    assert len(k) == 1, k
+    stub = cells.nth(k[0])  # by position: its text is about to change
+    stub.scroll_into_view_if_needed()
+    stub.locator(".cm-content").click()
+    p.keyboard.press("Control+a")
+    p.keyboard.insert_text(SALTATION_X)
+    p.keyboard.press("Shift+Enter")  # runs the answer, selects the check cell
+    p.keyboard.press("Shift+Enter")  # runs the check
+    wait_for(lambda: "✓ all" in check_cell.inner_text(), "the check of exercise 00.1 to pass", timeout=60)
+    assert "The crash has x = -15.56" in check_cell.inner_text(), check_cell.inner_text()
+    check_cell.screenshot(path=str(SHOTS / "00_exercise_solved.png"))
+
+
 def test_00_viewer_shows_the_files_blueprint(page, lab):
     """Notebook 00's inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout saved
     with it (`record.make_blueprint`), as one recording.
@@ -207,6 +236,11 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     p.route("**/widget.js", expose)
     open_notebook(p, lab, "00_start_here.ipynb")
     run_all(p, "00")
+
+    doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
+    assert "all 12 checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
+    doctor.screenshot(path=str(SHOTS / "00_doctor.png"))
+    student_solves_an_exercise(p)
 
     cell = code_cell(p, "viewer = show(recording)")
     assert "asset server" not in cell.inner_text() and "Serving rerun" not in cell.inner_text()
