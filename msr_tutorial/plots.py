@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -28,21 +31,25 @@ def seed_matrix(table: pd.DataFrame, column: str) -> dict[str, np.ndarray]:
 
 
 def plot_curves(table: pd.DataFrame, column: str = "hit_rate", ax=None, smooth: int = 1, n_boot: int = 2000,
-                seed: int = 0, ylabel: str | None = None):
+                seed: int = 0, ylabel: str | None = None, colors: Mapping[str, Any] | None = None):
     """Mean over seeds (line) and a 95 % percentile-bootstrap CI of the mean (band), per setting.
 
     `smooth` > 1 first takes each seed's trailing mean over that many episodes (fewer at the start).
+    `colors`: {setting label: matplotlib colour}, so that a setting keeps its colour whichever
+    others are drawn with it; a setting not in it takes the axes' next colour (all do by default).
     """
     import matplotlib.pyplot as plt
 
     smooth = checks.count(smooth, "smooth")
+    colors = colors or {}
     ax = ax or plt.subplots(figsize=(7, 4))[1]
     for label, vals in seed_matrix(table, column).items():
         if smooth > 1:
             vals = pd.DataFrame(vals.T).rolling(smooth, min_periods=1).mean().to_numpy().T
         episodes = np.arange(1, vals.shape[1] + 1)
         low, high = bootstrap_ci(vals, n_boot=n_boot, seed=seed)
-        line, = ax.plot(episodes, vals.mean(axis=0), label=f"{label} ({len(vals)} seeds)")
+        style = {"color": colors[label]} if label in colors else {}
+        line, = ax.plot(episodes, vals.mean(axis=0), label=f"{label} ({len(vals)} seeds)", **style)
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("episode")
     ax.set_ylabel((ylabel or column.replace("_", " ")) + (f" (mean of {smooth})" if smooth > 1 else ""))

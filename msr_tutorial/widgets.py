@@ -15,7 +15,11 @@ from .msr import MAX_GAIN, magnify, msr_reward
 from .plots import plot_curves
 from .records import labels
 
-__all__ = ["draw_magnify", "draw_sequence", "eta_explorer", "sequence_explorer", "curve_selector"]
+__all__ = ["draw_magnify", "draw_sequence", "setting_colors", "draw_selection",
+           "eta_explorer", "sequence_explorer", "curve_selector"]
+
+NOTHING_TICKED = "tick one or more settings (Ctrl/⌘-click for several)"
+"""What `draw_selection` shows when no setting is ticked."""
 
 
 def draw_magnify(axes, eta: float, x_max: float = 20.0) -> None:
@@ -66,6 +70,26 @@ def draw_sequence(ax, rewards: np.ndarray, eta: float, title: str = "") -> int:
     return int(changed.sum())
 
 
+def setting_colors(settings) -> dict[str, str]:
+    """{setting: colour}, fixed by the setting's position in `settings` (the full list, in table
+    order): the colours the static plot of all of them has, whichever are drawn together."""
+    return {name: f"C{k % 10}" for k, name in enumerate(settings)}
+
+
+def draw_selection(ax, table: pd.DataFrame, settings, column: str = "hit_rate", ylabel: str | None = None) -> None:
+    """The mean curve and 95 % CI of the chosen `settings` of a record table, each in its colour
+    among all the table's settings (`setting_colors`); a hint in the middle when none is chosen."""
+    setting = labels(table)
+    ax.clear()
+    keep = setting.isin(list(settings))
+    if keep.any():
+        plot_curves(table[keep], column, ax=ax, ylabel=ylabel, colors=setting_colors(setting.unique()))
+    else:
+        ax.text(0.5, 0.5, NOTHING_TICKED, transform=ax.transAxes, ha="center", va="center", fontsize=13,
+                color="0.35")
+        ax.set(xticks=[], yticks=[])
+
+
 def _interactive(draw, fig, **controls):
     """Redraw `fig` with `draw(**values)` whenever a control changes; controls above the figure."""
     import ipywidgets as w
@@ -109,7 +133,8 @@ def sequence_explorer(sequences: dict[str, np.ndarray], eta: float = 2.0):
 
 
 def curve_selector(table: pd.DataFrame, column: str = "hit_rate", ylabel: str | None = None):
-    """Tick the settings (e.g. η values) of a record table whose mean curve and 95 % CI to draw."""
+    """Tick the settings (e.g. η values) of a record table whose mean curve and 95 % CI to draw
+    (`draw_selection`: each setting keeps its colour whatever else is ticked)."""
     import ipywidgets as w
     import matplotlib.pyplot as plt
 
@@ -120,11 +145,4 @@ def curve_selector(table: pd.DataFrame, column: str = "hit_rate", ylabel: str | 
     plt.close(fig)
     names = list(setting.unique())
     pick = w.SelectMultiple(options=names, value=tuple(names[:2]), description="settings", rows=len(names))
-
-    def draw(settings):
-        ax.clear()
-        keep = setting.isin(settings)
-        if keep.any():
-            plot_curves(table[keep], column, ax=ax, ylabel=ylabel)
-
-    return _interactive(draw, fig, settings=pick)
+    return _interactive(lambda settings: draw_selection(ax, table, settings, column, ylabel), fig, settings=pick)

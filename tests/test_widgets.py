@@ -9,7 +9,15 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from msr_tutorial.msr import MAX_GAIN  # noqa: E402
-from msr_tutorial.widgets import curve_selector, draw_magnify, draw_sequence, eta_explorer  # noqa: E402
+from msr_tutorial.plots import plot_curves  # noqa: E402
+from msr_tutorial.widgets import (  # noqa: E402
+    NOTHING_TICKED,
+    curve_selector,
+    draw_magnify,
+    draw_selection,
+    draw_sequence,
+    eta_explorer,
+)
 
 
 def test_draw_magnify_moves_the_thresholds_with_eta():
@@ -43,4 +51,63 @@ def test_widgets_build_and_redraw():
     pick = selector.children[0].children[0]
     assert pick.options == ("DQN", "DQN + MSR (η=2)") and pick.value == ("DQN", "DQN + MSR (η=2)")
     pick.value = ("DQN + MSR (η=2)",)  # redraws with one setting
-    pick.value = ()  # nothing ticked: an empty plot, no error
+    pick.value = ()  # nothing ticked: a hint, no error
+
+
+def sweep_table(etas=(0.5, 2.0, 4.0), seeds=2, episodes=5) -> pd.DataFrame:
+    """A small record table: DQN and DQN + MSR for each of `etas`, `seeds` seeds each."""
+    rows = []
+    for k, eta in enumerate((None, *etas)):
+        for s in range(seeds):
+            for e in range(1, episodes + 1):
+                rows.append({"agent": f"dqn{'' if eta is None else f'_msr{eta:g}'}_s{s}", "seed": s, "algo": "dqn",
+                             "msr": eta is not None, "eta": np.nan if eta is None else eta, "episode": e,
+                             "hit_rate": min(1.0, 0.1 * e * (1 + k) / (1 + s))})
+    return pd.DataFrame(rows)
+
+
+def line_colors(ax) -> dict[str, tuple]:
+    """{setting label: RGBA} of the mean curves on `ax` (legend 'label (n seeds)')."""
+    from matplotlib.colors import to_rgba
+
+    return {line.get_label().rsplit(" (", 1)[0]: to_rgba(line.get_color()) for line in ax.lines}
+
+
+def test_a_setting_keeps_its_colour_whatever_else_is_ticked():
+    table = sweep_table()
+    fig, ax = plt.subplots()
+    everything = ["DQN", "DQN + MSR (η=0.5)", "DQN + MSR (η=2)", "DQN + MSR (η=4)"]
+    draw_selection(ax, table, everything)
+    full = line_colors(ax)
+    assert list(full) == everything and len(set(full.values())) == 4
+    static = plot_curves(table, "hit_rate", ax=plt.subplots()[1])  # the notebook's static plot of all of them
+    assert line_colors(static) == full
+    for ticked in (["DQN + MSR (η=4)"], ["DQN", "DQN + MSR (η=4)"], ["DQN + MSR (η=2)", "DQN + MSR (η=0.5)"]):
+        draw_selection(ax, table, ticked)
+        assert line_colors(ax) == {name: full[name] for name in everything if name in ticked}, ticked
+    plt.close("all")
+
+
+def test_plot_curves_takes_colours_per_setting_and_cycles_the_rest():
+    table = sweep_table(etas=(2.0,))
+    ax = plot_curves(table, "hit_rate", ax=plt.subplots()[1], colors={"DQN + MSR (η=2)": "tab:red"})
+    from matplotlib.colors import to_rgba
+
+    assert line_colors(ax) == {"DQN": to_rgba("C0"), "DQN + MSR (η=2)": to_rgba("tab:red")}
+    assert to_rgba(ax.collections[1].get_facecolor()[0], 1) == to_rgba("tab:red")  # its CI band too
+    plt.close("all")
+
+
+def test_nothing_ticked_shows_a_hint_in_the_middle():
+    fig, ax = plt.subplots()
+    table = sweep_table()
+    draw_selection(ax, table, ["DQN"])
+    draw_selection(ax, table, ())
+    assert len(ax.lines) == 0 and len(ax.texts) == 1
+    hint = ax.texts[0]
+    assert hint.get_text() == NOTHING_TICKED and "tick one or more settings" in NOTHING_TICKED
+    assert hint.get_position() == (0.5, 0.5) and hint.get_transform() == ax.transAxes
+    assert (hint.get_ha(), hint.get_va()) == ("center", "center")
+    draw_selection(ax, table, ["DQN"])  # ticking again removes the hint
+    assert len(ax.texts) == 0 and len(ax.lines) == 1
+    plt.close(fig)
