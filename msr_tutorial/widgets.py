@@ -15,11 +15,22 @@ from .msr import MAX_GAIN, magnify, msr_reward
 from .plots import plot_curves
 from .records import labels
 
-__all__ = ["draw_magnify", "draw_sequence", "setting_colors", "draw_selection",
+__all__ = ["eta_text", "ETA_READOUT", "draw_magnify", "draw_sequence", "setting_colors", "draw_selection",
            "eta_explorer", "sequence_explorer", "curve_selector"]
+
+ETA_READOUT = ".3"
+"""The η sliders' readout format (d3-format, in the browser): 3 significant digits; without a type
+d3 trims the trailing zeros (".3~g", which ipywidgets' check refuses), so it shows what `eta_text`
+prints: 2, 2.38, 0.297."""
 
 NOTHING_TICKED = "tick one or more settings (Ctrl/⌘-click for several)"
 """What `draw_selection` shows when no setting is ticked."""
+
+
+def eta_text(eta: float) -> str:
+    """η as the plots print it: 3 significant digits, no trailing zeros (0.297302 → '0.297', 2.0 →
+    '2'), the same as the sliders' readout (`ETA_READOUT`)."""
+    return f"{eta:.3g}"
 
 
 def draw_magnify(axes, eta: float, x_max: float = 20.0) -> None:
@@ -34,7 +45,7 @@ def draw_magnify(axes, eta: float, x_max: float = 20.0) -> None:
     ax, ax2 = axes
     ax.clear()
     ax2.clear()
-    ax.plot(x, f, color="tab:blue", label=f"f(x), η = {eta:g}")
+    ax.plot(x, f, color="tab:blue", label=f"f(x), η = {eta_text(eta)}")
     for s in (-1, 1):
         ax.axvline(s * eta, color="tab:red", linestyle="--", linewidth=1)
         ax.axhline(s * np.pi / 2, color="0.6", linestyle=":", linewidth=1)
@@ -64,7 +75,7 @@ def draw_sequence(ax, rewards: np.ndarray, eta: float, title: str = "") -> int:
     up, down = changed & (rewards > prev), changed & (rewards < prev)
     ax.plot(steps[up], stored[up], "^", color="tab:green", markersize=10, label="positive saltation")
     ax.plot(steps[down], stored[down], "v", color="tab:red", markersize=10, label="negative saltation")
-    ax.set(xlabel="step", ylabel="reward", title=f"{title} η = {eta:g}: {int(changed.sum())} of {len(rewards)} "
+    ax.set(xlabel="step", ylabel="reward", title=f"{title} η = {eta_text(eta)}: {int(changed.sum())} of {len(rewards)} "
                                                  f"transitions modified")
     ax.legend(loc="best")
     return int(changed.sum())
@@ -116,7 +127,8 @@ def eta_explorer(eta: float = 2.0):
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     plt.close(fig)
-    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η")
+    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η",
+                              readout_format=ETA_READOUT)
     return _interactive(lambda eta: draw_magnify(axes, eta), fig, eta=slider)
 
 
@@ -127,7 +139,8 @@ def sequence_explorer(sequences: dict[str, np.ndarray], eta: float = 2.0):
 
     fig, ax = plt.subplots(figsize=(10, 4))
     plt.close(fig)
-    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η")
+    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η",
+                              readout_format=ETA_READOUT)
     pick = w.Dropdown(options=list(sequences), description="episode")
     return _interactive(lambda eta, name: draw_sequence(ax, sequences[name], eta, name), fig, eta=slider, name=pick)
 

@@ -11,12 +11,15 @@ import pandas as pd  # noqa: E402
 from msr_tutorial.msr import MAX_GAIN  # noqa: E402
 from msr_tutorial.plots import plot_curves  # noqa: E402
 from msr_tutorial.widgets import (  # noqa: E402
+    ETA_READOUT,
     NOTHING_TICKED,
     curve_selector,
     draw_magnify,
     draw_selection,
     draw_sequence,
     eta_explorer,
+    eta_text,
+    sequence_explorer,
 )
 
 
@@ -111,3 +114,19 @@ def test_nothing_ticked_shows_a_hint_in_the_middle():
     draw_selection(ax, table, ["DQN"])  # ticking again removes the hint
     assert len(ax.texts) == 0 and len(ax.lines) == 1
     plt.close(fig)
+
+
+def test_eta_is_printed_with_three_significant_digits_as_the_sliders_show_it():
+    eta = 2 ** -1.75  # a FloatLogSlider step: 0.29730177875068026
+    assert [eta_text(v) for v in (eta, 2.0, 2 ** 1.25, 0.5, 16.0, 2 ** 3.75)] == ["0.297", "2", "2.38", "0.5", "16",
+                                                                                    "13.5"]
+    fig, axes = plt.subplots(1, 2)
+    draw_magnify(axes, eta)
+    assert axes[0].get_legend().get_texts()[0].get_text() == "f(x), η = 0.297"
+    draw_sequence(axes[1], np.array([-0.1, -0.09, 1.0]), eta, title="maze")
+    assert axes[1].get_title().startswith("maze η = 0.297: ")
+    plt.close(fig)
+    # the sliders' readout: 3 significant digits without trailing zeros (d3-format without a type), like eta_text
+    sliders = [eta_explorer(eta).children[0].children[0],
+               sequence_explorer({"a": np.array([0.0, 1.0])}, eta).children[0].children[0]]
+    assert [s.readout_format for s in sliders] == [ETA_READOUT, ETA_READOUT] == [".3", ".3"]

@@ -2,9 +2,9 @@
 
 Screenshots (tests/browser/screenshots/):
 - `02_eta_before.png`, `02_eta_after.png`: the η explorer before and after one → key on its slider;
-  asserted: the pictures differ, the slider's readout goes from 2.00 to 2.38.
+  asserted: the pictures differ, the slider's readout goes from 2 to 2.38.
 - `02_sequence_before.png`, `02_sequence_after.png`: the reward-sequence explorer before and after
-  four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1.00, and the title of the
+  four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1, and the title of the
   figure the picture is drawn from says η = 1 and another count of modified transitions.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
   see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
@@ -123,7 +123,7 @@ def test_02_sliders_redraw_the_plots(page, lab):
     readout = cell.locator(".widget-readout")
     plot = cell.locator(".widget-vbox .jp-OutputArea img")
     plot.scroll_into_view_if_needed()
-    assert readout.inner_text().strip() == "2.00"
+    assert readout.inner_text().strip() == "2"  # 3 significant digits, no trailing zeros
     before = pixels(plot, SHOTS / "02_eta_before.png")
     cell.locator(".noUi-handle").focus()
     p.keyboard.press("ArrowRight")
@@ -140,7 +140,7 @@ def test_02_sliders_redraw_the_plots(page, lab):
     cell.locator(".noUi-handle").focus()
     for _ in range(4):  # 2**(1 - 4 * 0.25): η = 1
         p.keyboard.press("ArrowLeft")
-    wait_for(lambda: readout.inner_text().strip() == "1.00", "the η readout to move to 1.00")
+    wait_for(lambda: readout.inner_text().strip() == "1", "the η readout to move to 1")
     time.sleep(1.5)
     after = pixels(plot, SHOTS / "02_sequence_after.png")
     assert changed(before, after) > 0.001, "the sequence explorer's plot did not change"
