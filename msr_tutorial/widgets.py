@@ -345,18 +345,26 @@ def playground_tables(result: PlaygroundResult) -> tuple[pd.DataFrame, pd.DataFr
     ec.attrs["caption"] = (f"E_c: the first episode whose hit rate reaches 80 %; a seed that never did in "
                            f"{episodes} episodes is censored (left out of the mean)")
     paired.attrs["caption"] = ("E_c of MSR − E_c of the baseline, paired by seed (negative: MSR converged earlier); "
-                               "pairs with a censored seed are left out; bootstrap CI, exact sign-flip p")
+                               "a pair with a censored seed is left out (train longer for more pairs); bootstrap "
+                               "CI, exact sign-flip p (with n pairs never below 2/2ⁿ: 0.5 for 2, 0.0625 for 5)")
     return ec, paired
 
 
+TABLES_CSS = ("<style>.msr-playground-tables table {border-collapse: collapse; margin: 2px 0}"
+              " .msr-playground-tables th, .msr-playground-tables td {padding: 2px 12px; text-align: right;"
+              " border-bottom: 1px solid #ddd} .msr-playground-tables th {font-weight: 600}</style>")
+
+
 def _html_tables(result: PlaygroundResult) -> str:
+    """`playground_tables` as HTML, each with its title and caption."""
     import html
 
     parts = []
     for title, table in zip(("E_c per setting", "MSR − baseline, paired by seed"), playground_tables(result)):
-        parts.append(f"<h4 style='margin: 8px 0 2px'>{html.escape(title)}</h4>{table.to_html(escape=True)}"
+        parts.append(f"<h4 style='margin: 10px 0 2px'>{html.escape(title)}</h4>"
+                     f"{table.to_html(escape=True, border=0, index_names=False)}"
                      f"<div style='color: #555; font-size: 90%'>{html.escape(table.attrs['caption'])}</div>")
-    return "<div class='msr-playground-tables'>" + "".join(parts) + "</div>"
+    return TABLES_CSS + "<div class='msr-playground-tables'>" + "".join(parts) + "</div>"
 
 
 def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", episodes: int | None = None,
@@ -411,6 +419,8 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
     plot = w.Output()
     tables = w.HTML(value="")
     controls = (eta_box, seeds, algo_pick, episode_slider)
+    state = {"trained": False}
+    nothing = pd.DataFrame({c: [] for c in ("agent", "seed", "algo", "msr", "eta", "hit_rate")})  # no rows yet
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
@@ -442,10 +452,11 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
         for c in (button, *controls):
             c.disabled = True
         button.description = "Training…"
+        state["trained"] = True
         tables.value = ""
         bar.max, bar.value, bar.bar_style = n_agents * config.episodes, 0, "info"
         status.value = f"{n_agents} agents × {config.episodes} episodes"
-        draw_playground(ax, config_table_empty, config)
+        draw_playground(ax, nothing, config)
         show()
         last = {"end": time.perf_counter(), "cost": 0.0}
 
@@ -479,13 +490,18 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
                 c.disabled = False
             button.description = "Train"
 
-    config_table_empty = pd.DataFrame({c: [] for c in ("agent", "seed", "algo", "msr", "eta", "hit_rate")})
+    def placeholder(_change=None):
+        """Before the first training: the empty axes over the chosen episodes."""
+        if not state["trained"] and check():
+            config = playground_config(eta_box.value, seeds.value, algo_pick.value, episode_slider.value)
+            draw_playground(ax, nothing, config, title="press Train: the curves appear here as the agents learn")
+            show()
+
     for c in controls:
         c.observe(check, names="value")
+    episode_slider.observe(placeholder, names="value")
     button.on_click(train)
-    first = playground_config(eta_box.value, seeds.value, algo_pick.value, episode_slider.value)
-    draw_playground(ax, config_table_empty, first, title="press Train: the curves appear here as the agents learn")
-    show()
+    placeholder()
     box = w.VBox([w.HBox([eta_box, seeds, algo_pick]), w.HBox([episode_slider, button, bar, status]), message,
                   plot, tables])
     box.add_class("msr-eta-playground")
