@@ -6,6 +6,10 @@ Screenshots (tests/browser/screenshots/):
 - `02_sequence_before.png`, `02_sequence_after.png`: the reward-sequence explorer before and after
   four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1, and the title of the
   figure the picture is drawn from says η = 1 and another count of modified transitions.
+- `02_playground_before.png`, `02_playground_after.png`: the η playground's plot before and after
+  Train (quick mode: η = 2, 2 seeds, 100 episodes), `02_playground.png` the whole widget after;
+  asserted: nothing trained before the press, the plot changes (the curves appear), the progress
+  bar fills, the E_c table and the paired table appear, and the button is enabled again.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
   see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
 """
@@ -23,6 +27,9 @@ import pytest
 from PIL import Image
 
 RUN_TIMEOUT_S = 150
+PLAYGROUND_TIMEOUT_S = 90
+"""The η playground's quick-mode training (4 agents × 100 episodes) takes seconds; the margin is for
+a loaded machine."""
 SHOTS = Path(__file__).parent / "screenshots"
 
 
@@ -152,6 +159,29 @@ def test_02_sliders_redraw_the_plots(page, lab):
     count = re.compile(r"(\d+) of (\d+) transitions modified")
     (k_old, n_old), (k_new, n_new) = count.search(old[0]).groups(), count.search(new[0]).groups()
     assert n_old == n_new and k_old != k_new, (old, new)
+
+    # the η playground: nothing trains until Train is pressed; then the curves and the tables appear
+    cell = code_cell(p, "eta_playground()")
+    box = cell.locator(".msr-eta-playground")
+    plot = box.locator(".jp-OutputArea img")
+    plot.wait_for(timeout=30_000)
+    assert box.locator(".msr-playground-tables").count() == 0, "the playground trained before Train was pressed"
+    before = pixels(plot, SHOTS / "02_playground_before.png")
+    button = box.get_by_role("button", name="Train")
+    button.click()
+    tables = box.locator(".msr-playground-tables")
+    tables.wait_for(timeout=PLAYGROUND_TIMEOUT_S * 1000)
+    time.sleep(1)  # the last redraw
+    after = pixels(plot, SHOTS / "02_playground_after.png")
+    box.screenshot(path=str(SHOTS / "02_playground.png"))
+    assert changed(before, after) > 0.01, "the playground's plot did not change after training"
+    text = tables.inner_text()
+    assert "E_c per setting" in text and "paired by seed" in text and "DQN + MSR (η=2)" in text, text
+    bar = box.locator(".progress-bar")
+    assert "width: 100%" in (bar.get_attribute("style") or ""), bar.get_attribute("style")
+    assert "progress-bar-success" in (bar.get_attribute("class") or ""), bar.get_attribute("class")
+    assert "agents × 100 episodes in" in box.inner_text()
+    assert button.is_enabled()
 
     assert page.own_errors() == []
 
