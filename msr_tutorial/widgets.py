@@ -177,8 +177,8 @@ PLAYGROUND_EPISODES = 400
 """The playground's defaults: η = 2 and 8, seeds 0-4, DQN, 400 episodes (the Fig. 6 sweep has 600;
 at 400, 10 of the 15 agents reach E_c). 15 agents, about 13 s of training on one core here; see
 `eta_playground`."""
-PLAYGROUND_QUICK = {"etas": (2.0,), "n_seeds": 2, "episodes": 100}
-"""The defaults in quick mode (`MSR_QUICK=1`, the tests): 4 agents, about a second."""
+PLAYGROUND_QUICK = {"etas": (2.0,), "n_seeds": 2, "episodes": 200}
+"""The defaults in quick mode (`MSR_QUICK=1`, the tests): 4 agents, about 2 s (the curves start to rise)."""
 MAX_ETAS = 6
 """At most this many η values in one playground run (each adds a group of agents to the batch)."""
 MAX_PLAYGROUND_SEEDS = 20

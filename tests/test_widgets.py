@@ -260,7 +260,7 @@ def test_playground_defaults_are_smaller_in_quick_mode_and_nothing_trains_before
                                                                                                    400)
     monkeypatch.setenv("MSR_QUICK", "1")
     quick = playground_parts(eta_playground())
-    assert (quick["eta"].value, quick["seeds"].value, quick["episodes"].value) == ("2", 2, 100)
+    assert (quick["eta"].value, quick["seeds"].value, quick["episodes"].value) == ("2", 2, 200)
     assert runs == [] and quick["tables"].value == "" and quick["bar"].value == 0
 
 

@@ -7,7 +7,7 @@ Screenshots (tests/browser/screenshots/):
   four ← keys (η 2 → 1); asserted: the pictures differ, the readout is 1, and the title of the
   figure the picture is drawn from says η = 1 and another count of modified transitions.
 - `02_playground_before.png`, `02_playground_after.png`: the η playground's plot before and after
-  Train (quick mode: η = 2, 2 seeds, 100 episodes), `02_playground.png` the whole widget after;
+  Train (quick mode: η = 2, 2 seeds, 200 episodes), `02_playground.png` the whole widget after;
   asserted: nothing trained before the press, the plot changes (the curves appear), the progress
   bar fills, the E_c table and the paired table appear, and the button is enabled again.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
@@ -28,7 +28,7 @@ from PIL import Image
 
 RUN_TIMEOUT_S = 150
 PLAYGROUND_TIMEOUT_S = 90
-"""The η playground's quick-mode training (4 agents × 100 episodes) takes seconds; the margin is for
+"""The η playground's quick-mode training (4 agents × 200 episodes) takes seconds; the margin is for
 a loaded machine."""
 SHOTS = Path(__file__).parent / "screenshots"
 
@@ -180,7 +180,7 @@ def test_02_sliders_redraw_the_plots(page, lab):
     bar = box.locator(".progress-bar")
     assert "width: 100%" in (bar.get_attribute("style") or ""), bar.get_attribute("style")
     assert "progress-bar-success" in (bar.get_attribute("class") or ""), bar.get_attribute("class")
-    assert "agents × 100 episodes in" in box.inner_text()
+    assert "agents × 200 episodes in" in box.inner_text()
     assert button.is_enabled()
 
     assert page.own_errors() == []
