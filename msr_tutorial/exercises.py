@@ -961,7 +961,7 @@ TAG = "exercise"
 def _cell(kind: str, source: str, meta: dict) -> dict:
     lines = source.split("\n")
     cell = {"cell_type": kind, "id": uuid.uuid5(uuid.NAMESPACE_URL, json.dumps(meta) + source).hex[:8],
-            "metadata": {"tags": [TAG], TAG: meta},
+            "metadata": {TAG: meta, "tags": [TAG]},  # sorted, as Jupyter saves it
             "source": [line + "\n" for line in lines[:-1]] + [lines[-1]]}
     if kind == "code":
         cell.update(execution_count=None, outputs=[])
@@ -992,10 +992,20 @@ def notebook_cells(notebook: str | Path, solved: bool = False) -> list[dict]:
     return cells
 
 
+def _reuse(old_cells: list[dict], new_cells: list[dict]) -> list[dict]:
+    """`new_cells`, each replaced by the old cell of the same id and source (which keeps its
+    outputs, and its metadata as Jupyter saved it)."""
+    old = {c["id"]: c for c in old_cells}
+    return [old[c["id"]] if c["id"] in old and "".join(old[c["id"]]["source"]) == "".join(c["source"]) else c
+            for c in new_cells]
+
+
 def with_exercises(nb: dict, notebook: str | Path) -> dict:
-    """`nb` with its exercise cells (those tagged "exercise") replaced by today's, at the end."""
+    """`nb` with its exercise cells (those tagged "exercise") replaced by today's, at the end; a
+    cell whose source did not change keeps its outputs."""
+    tagged = [c for c in nb["cells"] if TAG in c.get("metadata", {}).get("tags", [])]
     keep = [c for c in nb["cells"] if TAG not in c.get("metadata", {}).get("tags", [])]
-    return {**nb, "cells": keep + notebook_cells(notebook)}
+    return {**nb, "cells": keep + _reuse(tagged, notebook_cells(notebook))}
 
 
 def solutions_notebook(nb: dict, notebook: str | Path) -> dict:
@@ -1021,12 +1031,9 @@ def write(notebooks: list[Path]) -> None:
         _dump(with_exercises(nb, path), path)
         out = path.parent / "solutions" / (path.stem + "_solutions.ipynb")
         out.parent.mkdir(exist_ok=True)
-        if out.exists():  # keep the executed outputs of unchanged cells
-            old = {c["id"]: c for c in json.loads(out.read_text())["cells"]}
-        else:
-            old = {}
         new = solutions_notebook(nb, path)
-        new["cells"] = [old.get(c["id"], c) for c in new["cells"]]
+        if out.exists():  # keep the executed outputs of unchanged cells
+            new["cells"] = _reuse(json.loads(out.read_text())["cells"], new["cells"])
         _dump(new, out)
 
 
