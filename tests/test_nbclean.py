@@ -7,7 +7,8 @@ import pytest
 from msr_tutorial.nbclean import clean, dumps, problems
 
 ROOT = Path(__file__).resolve().parents[1]
-NOTEBOOKS = sorted((ROOT / "notebooks").rglob("*.ipynb"))
+# not the copies JupyterLab keeps in .ipynb_checkpoints/ (a student who ran `make lab` has them)
+NOTEBOOKS = [p for p in sorted((ROOT / "notebooks").rglob("*.ipynb")) if ".ipynb_checkpoints" not in p.parts]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
