@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["EXERCISES", "Exercise", "check", "notebook_cells", "solutions_notebook"]
+__all__ = ["EXERCISES", "Exercise", "Verdict", "check", "notebook_cells", "solutions_notebook"]
 
 SIGMA = 1e-8
 LEVELS = {1: "★☆☆ easy", 2: "★★☆ medium", 3: "★★★ harder"}
@@ -52,11 +52,28 @@ class _Wrong(Exception):
     """A wrong answer: the message says where and gives a hint."""
 
 
-def check(exercise_id: str, answer) -> bool:
+class Verdict:
+    """What `check` returns: true if the answer is right (`assert check(...)`), and shown as
+    nothing in a notebook (the printed message says it all; no `True` under it)."""
+
+    def __init__(self, ok: bool):
+        self.ok = ok
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+    def __repr__(self) -> str:
+        return f"Verdict({self.ok})"
+
+    def _ipython_display_(self) -> None:
+        pass
+
+
+def check(exercise_id: str, answer) -> Verdict:
     """Check an exercise's answer (usually the function the stub cell defines); print the verdict.
 
-    Returns True if the answer is right. Never raises for a wrong or unfinished answer: the
-    message says what to do.
+    Returns a `Verdict`, true if the answer is right. Never raises for a wrong or unfinished
+    answer: the message says what to do.
     """
     if exercise_id not in EXERCISES:
         raise ValueError(f"no exercise {exercise_id!r}; the exercises are {', '.join(EXERCISES)}")
@@ -73,7 +90,7 @@ def check(exercise_id: str, answer) -> bool:
         message = f"your code raised {type(error).__name__}: {error}{where}. Fix it and rerun both cells"
         ok = False
     print(("✓ " if ok else "✗ ") + message)
-    return ok
+    return Verdict(ok)
 
 
 def _student_frame(error: BaseException) -> str:

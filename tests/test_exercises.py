@@ -105,3 +105,14 @@ def test_notebook_code_lines_fit_a_projector(path):
         if cell["cell_type"] == "code":
             for line in "".join(cell["source"]).split("\n"):
                 assert len(line) <= 88, f"{path.name}: {line!r}"
+
+
+def test_the_verdict_is_true_or_false_and_shows_nothing_under_the_message(capsys):
+    import numpy as np
+
+    from msr_tutorial import msr_reward
+
+    right = check("04a.1", lambda r, r_prev, eta: msr_reward(r, r_prev, eta) / r)
+    wrong = check("04a.1", lambda r, r_prev, eta: np.pi / 2)
+    assert right and not wrong and right._ipython_display_() is None
+    assert capsys.readouterr().out.count("\n") == 2  # one line each
