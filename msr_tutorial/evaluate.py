@@ -106,10 +106,13 @@ def epsilon_greedy(dqn, epsilon: float, seeds):
     return policy
 
 
-def evaluate_agents(trainer, agents, episodes: int, seed: int = TRAINING_EVAL_SEED) -> list[dict]:
+def evaluate_agents(trainer, agents, episodes: int, seed: int = TRAINING_EVAL_SEED, env=None) -> list[dict]:
     """Greedy (ε = 0) episodes of the trainer's `agents` (indices), all at once: `episodes`
     episodes each, env seeds `seed, seed + 1, ...` (the same for every agent), raw rewards. One
     row per agent (`EVALS_COLUMNS`). Reads the networks only: training goes on exactly as without.
+    `env`: a vector env of the trainer's env (`make_env`, len(agents) × episodes envs) to run in
+    and leave open; None: one is made and closed. Either gives the same rows (every episode
+    starts from its seed).
     """
     import torch
 
@@ -125,7 +128,8 @@ def evaluate_agents(trainer, agents, episodes: int, seed: int = TRAINING_EVAL_SE
         q = dqn.q_network(torch.from_numpy(per_agent))[agents]  # [len(agents), episodes, n_actions]
         return q.argmax(dim=-1).reshape(-1).numpy()
 
-    runs = rollout(c.env, policy, [seed + k for _ in agents for k in range(episodes)], c.env_kwargs)
+    seeds = [seed + k for _ in agents for k in range(episodes)]
+    runs = rollout(c.env, policy, seeds, c.env_kwargs) if env is None else rollout(env, policy, seeds)
     rows = []
     for j, i in enumerate(agents):
         mine = runs[j * episodes:(j + 1) * episodes]

@@ -10,6 +10,15 @@ live in one flat tensor, so the optimizer updates every
 agent's every weight with a handful of elementwise ops. For networks this small, autograd's
 and the per-tensor optimizer's bookkeeping cost more than the arithmetic (see bench/).
 `tests/test_replay_dqn.py` checks these gradients against autograd.
+
+The hidden layers' outputs (and the backward's gradients) are written into buffers a network
+keeps from call to call (`Scratch`), not into new tensors: torch allocates CPU tensors with
+`posix_memalign`, and glibc's malloc (2.36 here) does not reuse a freed aligned block for the
+next aligned request of the same size once small allocations have landed beside it (glibc bug
+14581). A training step allocated a dozen such blocks and freed them again, between the small
+allocations of a Box2D env (LunarLander), and the process heap grew without bound, by tens of
+MB a minute, with almost all of it free. Reused buffers take the same kernels (`out=`) and give
+the same numbers bit for bit.
 """
 
 from __future__ import annotations
@@ -19,11 +28,38 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["QNetwork", "mlp_forward"]
+__all__ = ["QNetwork", "Scratch", "mlp_forward"]
+
+
+class Scratch:
+    """Tensors reused from call to call: `scratch(slot, shape, dtype)` returns the same
+    uninitialized tensor for the same slot, shape and dtype every time (a kernel writes it with
+    `out=`).
+
+    Holds at most `limit` tensors; a new one beyond that drops the oldest (shapes that change
+    from call to call, e.g. the running envs of an evaluation, keep no more than that alive).
+    """
+
+    def __init__(self, limit: int = 32):
+        self.limit = limit
+        self._tensors: dict[tuple, torch.Tensor] = {}
+
+    def __call__(self, slot, shape, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        key = (slot, tuple(shape), dtype)
+        tensor = self._tensors.get(key)
+        if tensor is None:
+            if len(self._tensors) >= self.limit:
+                del self._tensors[next(iter(self._tensors))]
+            with torch.inference_mode(False):  # a normal tensor, also when first asked for under inference mode
+                tensor = self._tensors[key] = torch.empty(key[1], dtype=dtype)
+        return tensor
+
+    def __len__(self) -> int:
+        return len(self._tensors)
 
 
 def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | None = None,
-                activations: list | None = None):
+                activations: list | None = None, scratch: Scratch | None = None, slot: str = ""):
     """Q(s, ·) of a batched MLP: [Linear, ReLU] × hidden, Linear; with `head_mask`, a dueling head.
 
     weights[l] [n_agents, in, out], biases[l] [n_agents, 1, out], obs [n_agents, batch, obs_dim]
@@ -38,6 +74,10 @@ def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | No
     its off-block entries stay 0 and get no gradient. One matmul per layer instead of two also
     keeps a width-1 V layer from rounding differently with the batch size: an agent's run must
     not depend on the batch it trains in.
+
+    With `scratch` (no autograd), the hidden layers' outputs and the masked dueling weight are
+    written into its tensors of `slot` (the same kernels, the same numbers); the returned
+    Q-values are always a new tensor.
     """
     h = obs
     last = len(weights) - 1
@@ -45,7 +85,12 @@ def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | No
         if activations is not None:
             activations.append(h)
         if layer == last and head_mask is not None:
-            w = w * head_mask
+            w = w * head_mask if scratch is None else \
+                torch.mul(w, head_mask, out=scratch((slot, "mask"), w.shape, w.dtype))
+        if layer < last and scratch is not None:
+            out = scratch((slot, layer), (*h.shape[:-1], w.shape[-1]), w.dtype)
+            h = torch.baddbmm(b, h, w, out=out).relu_()
+            continue
         h = torch.baddbmm(b, h, w)
         if layer < last:
             h = torch.relu(h)
@@ -99,6 +144,7 @@ class QNetwork:
         if self.head_mask is not None:
             self.weights[-1].mul_(self.head_mask)
         self._acts: list[torch.Tensor] = []
+        self.scratch = Scratch()  # the hidden layers' outputs and gradients, reused (module docstring)
 
     def views(self, flat: torch.Tensor) -> list[torch.Tensor]:
         """`flat` (this network's layout) as [W_0, b_0, W_1, b_1, ...], each [n_agents, in, out] /
@@ -112,7 +158,7 @@ class QNetwork:
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """Q-values, no gradient bookkeeping: obs [n, batch, obs_dim] → [n, batch, n_actions]."""
-        return mlp_forward(self.weights, self.biases, obs, self.head_mask)
+        return mlp_forward(self.weights, self.biases, obs, self.head_mask, scratch=self.scratch, slot="call")
 
     def forward_with(self, flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Q-values computed from the weights `flat` (e.g. a Parameter that autograd tracks)."""
@@ -122,7 +168,7 @@ class QNetwork:
     def forward_train(self, obs: torch.Tensor) -> torch.Tensor:
         """Like `__call__`, keeping each layer's input for the next `backward`."""
         self._acts = []
-        return mlp_forward(self.weights, self.biases, obs, self.head_mask, self._acts)
+        return mlp_forward(self.weights, self.biases, obs, self.head_mask, self._acts, self.scratch, "train")
 
     def backward(self, grad_q: torch.Tensor) -> None:
         """Write dL/dθ into `grad_flat`, given dL/dQ [n, batch, n_actions] of the last `forward_train`."""
@@ -136,7 +182,9 @@ class QNetwork:
                 self.grad_weights[layer].mul_(self.head_mask)  # the dueling head's blocks only
             torch.sum(g, dim=1, keepdim=True, out=self.grad_biases[layer])  # db = Σ_batch g
             if layer:  # through the ReLU: zero where its output h was 0 (autograd's own op)
-                g = torch.ops.aten.threshold_backward(torch.bmm(g, self.weights[layer].transpose(1, 2)), h, 0)
+                dh = torch.bmm(g, self.weights[layer].transpose(1, 2), out=self.scratch(("dh", layer), h.shape))
+                g = torch.ops.aten.threshold_backward.grad_input(dh, h, 0,
+                                                                grad_input=self.scratch(("dz", layer), h.shape))
 
     def copy_from(self, other: QNetwork) -> None:
         self.flat.copy_(other.flat)

@@ -64,6 +64,7 @@ class Trainer:
         self.rows: list[dict] = []
         self.eval_rows: list[dict] = []  # greedy evaluations during training (config.eval_every)
         self.final_params: dict[int, list[torch.Tensor]] = {}  # weights when the agent finished
+        self._eval_env = None  # the envs of the evaluations during training, made once (`_evaluate`)
 
     def step(self) -> np.ndarray:
         """One global step for every agent; returns the indices of agents that ended an episode."""
@@ -141,12 +142,26 @@ class Trainer:
             acc[finished] = 0
 
     def _evaluate(self) -> None:
-        """Append a greedy evaluation of every agent still training to `eval_rows`."""
+        """Append a greedy evaluation of every agent still training to `eval_rows`.
+
+        Every evaluation runs in the same vector env (made again only when an agent has finished
+        and the number of envs changes): each episode starts from `reset(seed=...)`, so an env
+        reused gives the episodes a new one would. New envs at every evaluation (LunarLander:
+        agents × episodes Box2D worlds) were freed only by the cyclic garbage collector, whole
+        evaluations' worth of them at a time, and the process heap grew with them.
+        """
         from .evaluate import evaluate_agents
 
-        running = np.flatnonzero(self.episode_count < self.config.episodes)
-        if running.size:
-            self.eval_rows.extend(evaluate_agents(self, running, self.config.eval_episodes))
+        c = self.config
+        running = np.flatnonzero(self.episode_count < c.episodes)
+        if not running.size:
+            return
+        n_envs = running.size * c.eval_episodes
+        if self._eval_env is None or self._eval_env.num_envs != n_envs:
+            if self._eval_env is not None:
+                self._eval_env.close()
+            self._eval_env = make_env(c.env, n_envs, c.env_kwargs)
+        self.eval_rows.extend(evaluate_agents(self, running, c.eval_episodes, env=self._eval_env))
 
     def evals(self):
         """The greedy evaluations during training so far (a DataFrame, `evaluate.EVALS_COLUMNS`)."""

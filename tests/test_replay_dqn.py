@@ -7,7 +7,7 @@ import torch
 
 from msr_tutorial.dqn import DQN, linear_epsilon, td_target
 from msr_tutorial.msr import MSRTransform, msr_reward
-from msr_tutorial.networks import QNetwork, mlp_forward
+from msr_tutorial.networks import QNetwork, Scratch, mlp_forward
 from msr_tutorial.replay import Batch, ReplayBuffer
 from msr_tutorial.rng import AgentRandom
 
@@ -147,6 +147,48 @@ def test_hand_written_gradient_matches_autograd(algo, loss):
     expected = autograd_loss_grad(dqn.q_network, obs_t, action_t, y, loss)
     dqn.update(Batch(obs, action, reward, next_obs, term))
     torch.testing.assert_close(dqn.q_network.grad_flat[: expected.numel()], expected, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("algo", ["dqn", "double", "dueling"])
+def test_updates_reuse_the_buffers_of_the_step_before(algo):
+    """The hidden layers' outputs and gradients go into the same buffers at every step: fresh
+    aligned blocks at every step, between a Box2D env's small allocations, fragmented glibc's heap
+    without bound (the LunarLander study grew by tens of MB a minute). The Q-values a call returns
+    are its own, and the same as without the buffers."""
+    dqn = DQN(algo, [0, 1], 2, 4, hidden=(16, 8))
+    data = Batch(*batch(2))
+    obs = np.random.default_rng(1).random((2, 2), dtype=np.float32)
+
+    def buffers():
+        return {id(net): {k: t.data_ptr() for k, t in net.scratch._tensors.items()}
+                for net in (dqn.q_network, dqn.target_network)}
+
+    dqn.update(data)
+    dqn.greedy_actions(obs)
+    before, acts = buffers(), [a.data_ptr() for a in dqn.q_network._acts[1:]]
+    for _ in range(3):
+        dqn.update(data)
+        dqn.greedy_actions(obs)
+    assert buffers() == before and [a.data_ptr() for a in dqn.q_network._acts[1:]] == acts
+    assert all(ptrs for ptrs in before.values())
+
+    net, x = dqn.q_network, torch.from_numpy(batch(2)[0])
+    q = net(x)
+    kept = q.clone()
+    net(x * 2.0)
+    assert torch.equal(q, kept)
+    assert torch.equal(q, mlp_forward(net.weights, net.biases, x, net.head_mask))
+
+
+def test_scratch_keeps_at_most_its_limit():
+    scratch = Scratch(limit=2)
+    a = scratch("x", (2, 3))
+    assert scratch("x", (2, 3)) is a and scratch("x", (3, 3)) is not a
+    scratch("y", (1,))
+    assert len(scratch) == 2 and scratch("x", (2, 3)) is not a  # the oldest was dropped
+    with torch.inference_mode():
+        b = scratch("z", (2,))
+    b.add_(1.0)  # made under inference mode (evaluate.greedy_q), written outside it
 
 
 def test_epsilon_schedule():

@@ -244,6 +244,50 @@ def test_greedy_evaluation_on_the_uav_task_and_lunar_lander(env, every):
     assert evals["mean_steps"].gt(0).all() and evals["success_rate"].isin([0.0, 0.5, 1.0]).all()
 
 
+def test_evaluations_during_training_run_in_one_env(monkeypatch):
+    """The envs of the evaluations are made once, not at every evaluation (LunarLander's, made
+    anew every time, were freed only by the cyclic garbage collector and the heap grew with them),
+    and again only when an agent has finished (fewer envs)."""
+    import importlib
+
+    from msr_tutorial import rollouts
+    from msr_tutorial.train import Trainer
+
+    train_module = importlib.import_module("msr_tutorial.train")  # the module, not `train`
+
+    made = []
+
+    def counting(make):
+        return lambda env, num_envs, *a, **k: made.append(num_envs) or make(env, num_envs, *a, **k)
+
+    monkeypatch.setattr(train_module, "make_env", counting(train_module.make_env))
+    monkeypatch.setattr(rollouts, "make_env", counting(rollouts.make_env))
+    trainer = Trainer(Config(seeds=(0, 1), eval_every=20, eval_episodes=3, **{**QUICK, "episodes": 40}))
+    trainer.run(progress=False)
+    evals = trainer.evals()
+    assert evals["global_step"].nunique() > 3 and evals["agent"].nunique() == 2
+    assert evals.groupby("agent").size().nunique() == 2  # one agent finished first, the other went on
+    assert made == [2, 6, 3]  # the training envs, the evaluations' of both agents, then of one
+
+
+@pytest.mark.parametrize("env", ["lunar", "uav"])
+def test_an_evaluation_in_a_reused_env_equals_one_in_new_envs(env):
+    from msr_tutorial.envs import make_env
+    from msr_tutorial.evaluate import evaluate_agents
+    from msr_tutorial.train import Trainer
+
+    trainer = Trainer(Config.for_env(env, seeds=(0, 1), episodes=3, hidden=(8,), buffer_size=500, checkpoint_every=0))
+    fresh = evaluate_agents(trainer, [0, 1], 2)
+    vec = make_env(env, 4)
+    try:
+        vec.reset(seed=7)
+        vec.step([1, 2, 0, 1])  # the envs mid-episode, not as new
+        assert evaluate_agents(trainer, [0, 1], 2, env=vec) == fresh
+        assert evaluate_agents(trainer, [0, 1], 2, env=vec) == fresh
+    finally:
+        vec.close()
+
+
 def test_uav_run_resumes_to_the_same_table(tmp_path):
     """The UAV env's state (positions, headings, targets, radar, generators) survives a checkpoint."""
     config = Config.for_env("uav", seeds=(0, 1), msr=True, baseline=True, episodes=40, learning_starts=100,
