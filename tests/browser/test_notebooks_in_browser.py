@@ -226,6 +226,7 @@ def student_solves_an_exercise(p):
     """Exercise 00.1 as a student does it: the check says the stub is not written yet; replace the
     stub's text in the editor, Shift+Enter twice (the stub, then its check), and the check passes."""
     check_cell = code_cell(p, 'check("00.1", saltation_x)')
+    wait_for(lambda: "✗" in check_cell.inner_text(), "the check's output")
     assert "not written yet" in check_cell.inner_text(), check_cell.inner_text()
     cells = p.locator(".jp-CodeCell")
     k = [i for i, t in enumerate(cells.all_inner_texts()) if 'NotImplementedError("write saltation_x")' in t]
@@ -268,6 +269,8 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     run_all(p, "00")
 
     doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
+    # a cell scrolled into view may render its output a moment later (JupyterLab's windowing)
+    wait_for(lambda: "checks passed" in doctor.inner_text() or "FAIL" in doctor.inner_text(), "the doctor's output")
     assert "all 12 checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"))
     student_solves_an_exercise(p)
