@@ -134,6 +134,19 @@ def _maze_walk(actions: tuple[int, ...], seed: int = 0) -> np.ndarray:
     return np.array(rewards)
 
 
+def _random_episode(env, seed: int) -> tuple[np.ndarray, bool]:
+    """One episode of uniformly random actions (`env.reset(seed=seed)`, `env.action_space.seed(seed)`,
+    `sample()`): its raw rewards and whether it terminated (not truncated)."""
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    rewards = []
+    while True:
+        _, r, terminated, truncated, _ = env.step(env.action_space.sample())
+        rewards.append(r)
+        if terminated or truncated:
+            return np.array(rewards), bool(terminated)
+
+
 CRASH_WALK = (3, 3, 3, 3, 3, 1)  # notebook 00: right ×5, then down into an obstacle
 
 
@@ -426,16 +439,7 @@ def _run_03_2(absolute_mask):
                     np.array_equal(mine[1:], ref[1:]) else "True where |r_t − r_{t−1}| > c, one entry per step")
             raise _Wrong(f"at c = {c}: {int(np.sum(mine != ref)) if mine.shape == ref.shape else 'a shape'} "
                          f"difference(s) from the expected mask. Hint: {hint}")
-    env = gym.make("LunarLander-v3")
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    rewards = []
-    while True:
-        _, r, term, trunc, _ = env.step(env.action_space.sample())
-        rewards.append(r)
-        if term or trunc:
-            break
-    rewards = np.array(rewards)
+    rewards, _ = _random_episode(gym.make("LunarLander-v3"), 0)
     relative = msr_reward(rewards, np.r_[np.nan, rewards[:-1]], 5.0, return_mask=True)[1]
     absolute = np.asarray(absolute_mask(rewards, 5.0), dtype=bool)
     return (f"a random LunarLander-v3 episode (seed 0, {len(rewards)} steps): MSR (η = 5) rewrites "
@@ -503,14 +507,7 @@ def _run_04a_2(count_rewrites):
         env = gym.make("msr_tutorial/UAVSearch-v0", **env_kwargs)
         modified = total = terminal = 0
         for k in range(episodes):
-            env.reset(seed=k)
-            env.action_space.seed(k)
-            rewards, done = [], False
-            while not done:
-                _, r, term, trunc, _ = env.step(env.action_space.sample())
-                rewards.append(r)
-                done = term or trunc
-            rewards = np.array(rewards)
+            rewards, term = _random_episode(env, k)
             mask = msr_reward(rewards, np.r_[np.nan, rewards[:-1]], eta, return_mask=True)[1]
             modified, total, terminal = modified + int(mask.sum()), total + len(rewards), terminal + int(
                 mask[-1] and term)
