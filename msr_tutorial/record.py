@@ -461,17 +461,78 @@ def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = 
     return out
 
 
+FILE_VIEWER_ESM = """
+// rerun_notebook's viewer, given the file in its first state instead of a message sent later.
+const RERUN_WIDGET = %s;
+export default {
+  async render({ model, el }) {
+    const rerun = (await import(RERUN_WIDGET)).default;
+    const onCustom = [];  // this view's message handlers, so the file goes to this view only
+    const view = new Proxy(model, {
+      get(target, name) {
+        if (name === "on") return (event, handler, ...rest) => {
+          if (event === "msg:custom") onCustom.push(handler);
+          return target.on(event, handler, ...rest);
+        };
+        if (name === "send") return (msg, ...rest) => {
+          if (msg === "ready") {  // this view's viewer has started: hand it the file
+            const rrd = target.get("_rrd");
+            const bytes = new Uint8Array(rrd.buffer, rrd.byteOffset, rrd.byteLength).slice();
+            for (const handler of onCustom) handler({ type: "rrd" }, [{ buffer: bytes.buffer }]);
+          }
+          return target.send(msg, ...rest);
+        };
+        const value = target[name];
+        return typeof value === "function" ? value.bind(target) : value;
+      },
+    });
+    return rerun.render({ model: view, el });
+  },
+};
+"""
+"""The front end of `show`'s viewer: rerun_notebook's own widget (imported from its asset server),
+with one change: when a view of it says "ready", the file's bytes (`_rrd`, part of the widget's
+first state) go straight to that view, instead of a message from the kernel."""
+
+_FILE_VIEWER = None
+
+
+def _file_viewer_class():
+    """`rerun_notebook.Viewer` with the recording's bytes in its state (see `show`), or None when
+    the viewer's assets are inlined (`RERUN_NOTEBOOK_ASSET=inline`: no URL to import them from)."""
+    global _FILE_VIEWER
+    if _FILE_VIEWER is None:
+        import json
+
+        import rerun_notebook
+        import traitlets
+
+        if not str(rerun_notebook.ESM_MOD).startswith(("http://", "https://")):
+            return None
+
+        class FileViewer(rerun_notebook.Viewer):
+            _esm = FILE_VIEWER_ESM % json.dumps(str(rerun_notebook.ESM_MOD))
+            _rrd = traitlets.Bytes().tag(sync=True)
+
+        _FILE_VIEWER = FileViewer
+    return _FILE_VIEWER
+
+
 def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
     """Show a recording inline in a notebook with rerun's notebook viewer (offline assets).
 
-    The file's bytes go to the viewer as they are (`rerun_notebook.Viewer.send_rrd`), so the
-    viewer opens exactly the file: one recording, in the layout (blueprint) it was saved with.
-    They are sent whenever a view of the viewer in the page says it is ready, so a view that the
-    page draws anew (JupyterLab may) is not left empty.
-    (Re-logging it through a recording stream, `log_file_from_path`, adds a second, empty
-    recording and loses the file's blueprint in most loads, a race.) The viewer's asset server
-    announces itself on first import; that text is swallowed, so the cell shows only the viewer.
-    The viewer's data is not saved in the .ipynb; pair it with a static picture.
+    The viewer opens exactly the file (one recording, in the layout, the blueprint, it was saved
+    with), and does so however the page and the kernel's messages race:
+    - the file's bytes and the viewer's size are part of the widget's *first* state (the one the
+      page creates the widget from), not changes sent after it: in a loaded JupyterLab the page
+      sometimes never applied the changes and messages that followed the widget's creation, and
+      the viewer came up at its minimum size on rerun's welcome page, with no file;
+    - each view of the widget (JupyterLab may draw an output anew) gets the bytes from that state
+      when its viewer says it is ready (`FILE_VIEWER_ESM`), with no round trip to the kernel.
+    Re-logging the file through a recording stream (`log_file_from_path`) instead adds a second,
+    empty recording and loses the file's blueprint in most loads. The asset server's
+    announcement on first import is swallowed, so the cell shows only the viewer. The viewer's
+    data is not saved in the .ipynb (`make strip-notebooks`); pair it with a static picture.
     """
     from IPython.display import display
 
@@ -481,13 +542,19 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
     data = check_recording_file(path, complete=True).read_bytes()
     import_rerun()  # sets RERUN_NOTEBOOK_ASSET=serve-local unless set
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        from rerun_notebook import Viewer
-    viewer = Viewer(width=width, height=height)
+        import rerun_notebook  # noqa: F401  (starts the asset server: the announcement goes)
 
-    def send_file(widget, content, buffers):
-        if content == "ready":  # a view of the viewer has started in the page (again, if it was redrawn)
-            widget.send_rrd(data)
+        FileViewer = _file_viewer_class()
+    size = {"width": width, "height": height, "_width": width, "_height": height, "_url": None}
+    if FileViewer is not None:
+        viewer = FileViewer(**size, _rrd=data)
+    else:  # inlined assets: the plain viewer, and the file as a message when a view is ready
+        viewer = rerun_notebook.Viewer(**size)
 
-    viewer.on_msg(send_file)
+        def send_file(widget, content, buffers):
+            if content == "ready":
+                widget.send_rrd(data)
+
+        viewer.on_msg(send_file)
     display(viewer)
     return viewer

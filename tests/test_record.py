@@ -146,24 +146,40 @@ def test_record_a_saved_model(run, tmp_path):
     assert sorted(set(stages.tolist())) == [0, 1, 2]
 
 
-def test_show_sends_the_file_itself_and_prints_nothing(run, monkeypatch, capsys):
-    """The notebook viewer gets the file's bytes as they are (its blueprint included), nothing else:
-    no recording stream of its own (an empty second source); and the cell prints nothing."""
+def test_show_puts_the_file_in_the_viewers_first_state_and_prints_nothing(run, monkeypatch, capsys):
+    """The notebook viewer gets the file's bytes as they are (its blueprint included) and its size in
+    the state it is opened with, and nothing is sent after that: a loaded JupyterLab sometimes lost
+    the changes and messages that followed a widget's opening (the viewer came up at its minimum size
+    on rerun's welcome page, with no file). The front end hands each view the bytes when it is ready
+    (the browser test checks that part). No recording stream of its own (an empty second source);
+    the cell prints nothing."""
     import IPython.display
+    import ipywidgets.widgets.widget as widget_module
 
     from msr_tutorial.record import show
 
+    opened, sent = [], []
+    real_create = widget_module.comm.create_comm
+
+    def create_comm(**args):
+        opened.append(args)
+        comm = real_create(**args)
+        comm.send = lambda data=None, metadata=None, buffers=None: sent.append(data)
+        return comm
+
+    monkeypatch.setattr(widget_module.comm, "create_comm", create_comm)
     shown = []
     monkeypatch.setattr(IPython.display, "display", shown.append)
-    viewer = show(run[3].path)
-    from rerun_notebook import Viewer  # after show: its first import announces the asset server
+    viewer = show(run[3].path, height=500)
+    import rerun_notebook  # after show: its first import announces the asset server
 
-    assert isinstance(viewer, Viewer) and shown == [viewer]
-    sent = []
-    monkeypatch.setattr(Viewer, "send", lambda self, content, buffers=None: sent.append((content, buffers)))
-    for _ in range(2):  # the page says "ready" (again when it redraws the view)
-        viewer._handle_custom_msg("ready", [])
-    assert sent == [({"type": "rrd"}, [run[3].path.read_bytes()])] * 2
+    assert isinstance(viewer, rerun_notebook.Viewer) and shown == [viewer]
+    (args,) = [a for a in opened if a["data"]["state"].get("_model_name") == "AnyModel"]
+    state, paths = args["data"]["state"], args["data"]["buffer_paths"]
+    assert (state["_width"], state["_height"], state["_url"]) == ("auto", 500, None)
+    assert [bytes(b) for p, b in zip(paths, args["buffers"]) if p == ["_rrd"]] == [run[3].path.read_bytes()]
+    assert str(rerun_notebook.ESM_MOD) in state["_esm"] and 'msg === "ready"' in state["_esm"]
+    assert sent == []  # no change after opening, no file as a message
     assert capsys.readouterr().out == ""
 
 

@@ -258,10 +258,6 @@ def test_00_doctor_and_an_exercise(page, lab):
     assert page.own_errors() == []
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "on the development machine since 2026-12-15 the inline viewer often starts, shows rerun's welcome "
-    "page and never gets the file (8 of 9 runs, the commit that passed CI the day before included); the cause "
-    "is not found yet (issue 16)"))
 def test_00_viewer_shows_the_files_blueprint(page, lab):
     """Notebook 00's inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout saved
     with it (`record.make_blueprint`), as one recording.
@@ -272,8 +268,11 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     "training (timeline: episode)" and five views with our names ("reward: raw vs MSR", "Q(s, ·)", ...);
     rerun's automatic layout, which a lost blueprint falls back to, has no such names (one unnamed grid
     container; views named after entity paths, "…/charts/hit_rate") and a view per entity group.
-    The old `show` (re-logging the file through a recording stream with `log_file_from_path`) failed
-    this test in both runs tried: once on the blueprint (the automatic grid, 10 views named after entity
+    Fails on the `show` of 2026-12-14 (the file sent as a message once the kernel heard "ready", the
+    size set after the widget's opening) in 4 of 8 runs on a loaded machine: the page had lost every
+    change and message after the widget's opening (the viewer at its minimum size, 200 px, on rerun's
+    welcome page, no file); see `record.show`. The `show` before it (re-logging the file through a
+    recording stream with `log_file_from_path`) failed this test in both runs tried: once on the blueprint (the automatic grid, 10 views named after entity
     paths, no tab names), once, when that load won the race for the blueprint, on the second, empty
     recording in the viewer's sources.
     """
