@@ -542,7 +542,7 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
     data = check_recording_file(path, complete=True).read_bytes()
     import_rerun()  # sets RERUN_NOTEBOOK_ASSET=serve-local unless set
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        import rerun_notebook  # noqa: F401  (starts the asset server: the announcement goes)
+        import rerun_notebook  # its first import starts the asset server and announces it
 
         FileViewer = _file_viewer_class()
     size = {"width": width, "height": height, "_width": width, "_height": height, "_url": None}

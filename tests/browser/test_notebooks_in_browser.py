@@ -269,12 +269,12 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     rerun's automatic layout, which a lost blueprint falls back to, has no such names (one unnamed grid
     container; views named after entity paths, "…/charts/hit_rate") and a view per entity group.
     Fails on the `show` of 2026-12-14 (the file sent as a message once the kernel heard "ready", the
-    size set after the widget's opening) in 4 of 8 runs on a loaded machine: the page had lost every
+    size set after the widget's opening) in 7 of 13 runs on a loaded machine: the page had lost every
     change and message after the widget's opening (the viewer at its minimum size, 200 px, on rerun's
     welcome page, no file); see `record.show`. The `show` before it (re-logging the file through a
-    recording stream with `log_file_from_path`) failed this test in both runs tried: once on the blueprint (the automatic grid, 10 views named after entity
-    paths, no tab names), once, when that load won the race for the blueprint, on the second, empty
-    recording in the viewer's sources.
+    recording stream with `log_file_from_path`) failed this test in both runs tried: once on the
+    blueprint (the automatic grid, 10 views named after entity paths, no tab names), once, when that
+    load won the race for the blueprint, on the second, empty recording in the viewer's sources.
     """
     p = page.page
 
