@@ -93,6 +93,15 @@ def changed(a: np.ndarray, b: np.ndarray) -> float:
     return 1.0 if a.shape != b.shape else float((np.abs(a - b).sum(axis=2) > 30).mean())
 
 
+def shown_text(cell, *needles: str) -> bool:
+    """Whether the cell, scrolled into view, shows any of `needles`. JupyterLab draws a windowed cell's
+    output a moment after it comes into view, and later on a loaded machine (over 20 s once, with
+    the outputs there in the end), so a caller polls this with a generous timeout."""
+    cell.scroll_into_view_if_needed()
+    text = cell.inner_text()
+    return any(n in text for n in needles)
+
+
 def wait_for(predicate, what: str, timeout: float = 20.0, every: float = 0.5):
     deadline = time.time() + timeout
     while not (value := predicate()):
@@ -226,7 +235,7 @@ def student_solves_an_exercise(p):
     """Exercise 00.1 as a student does it: the check says the stub is not written yet; replace the
     stub's text in the editor, Shift+Enter twice (the stub, then its check), and the check passes."""
     check_cell = code_cell(p, 'check("00.1", saltation_x)')
-    wait_for(lambda: "✗" in check_cell.inner_text(), "the check's output")
+    wait_for(lambda: shown_text(check_cell, "✗"), "the check's output", timeout=90)
     assert "not written yet" in check_cell.inner_text(), check_cell.inner_text()
     cells = p.locator(".jp-CodeCell")
     k = [i for i, t in enumerate(cells.all_inner_texts()) if 'NotImplementedError("write saltation_x")' in t]
@@ -250,8 +259,7 @@ def test_00_doctor_and_an_exercise(page, lab):
     open_notebook(p, lab, "00_start_here.ipynb")
     run_all(p, "00")
     doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
-    # a cell scrolled into view may render its output a moment later (JupyterLab's windowing)
-    wait_for(lambda: "checks passed" in doctor.inner_text() or "FAIL" in doctor.inner_text(), "the doctor's output")
+    wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
     assert "all 12 checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"))
     student_solves_an_exercise(p)
