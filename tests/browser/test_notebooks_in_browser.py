@@ -88,6 +88,12 @@ def pixels(locator, path) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
 
 
+def redrawn(plot, before: np.ndarray, path, what: str, at_least: float = 0.001, timeout: float = 60):
+    """Wait until the plot's picture differs from `before` in more than `at_least` of its pixels (a
+    widget redraws in about a second here, later on a loaded machine); the last look is saved."""
+    wait_for(lambda: changed(before, pixels(plot, path)) > at_least, what, timeout=timeout, every=1)
+
+
 def changed(a: np.ndarray, b: np.ndarray) -> float:
     """Share of pixels that differ (pictures of different sizes differ everywhere)."""
     return 1.0 if a.shape != b.shape else float((np.abs(a - b).sum(axis=2) > 30).mean())
@@ -143,14 +149,12 @@ def test_02_sliders_redraw_the_plots(page, lab):
     readout = cell.locator(".widget-readout")
     plot = cell.locator(".widget-vbox .jp-OutputArea img")
     plot.scroll_into_view_if_needed()
-    assert readout.inner_text().strip() == "2"  # 3 significant digits, no trailing zeros
+    wait_for(lambda: readout.inner_text().strip() == "2", "the η readout", timeout=60)  # 3 significant digits
     before = pixels(plot, SHOTS / "02_eta_before.png")
     cell.locator(".noUi-handle").focus()
     p.keyboard.press("ArrowRight")
-    wait_for(lambda: readout.inner_text().strip() == "2.38", "the η readout to move to 2.38")
-    time.sleep(1.5)  # the redraw
-    after = pixels(plot, SHOTS / "02_eta_after.png")
-    assert changed(before, after) > 0.001, "the η explorer's plot did not change"
+    wait_for(lambda: readout.inner_text().strip() == "2.38", "the η readout to move to 2.38", timeout=60)
+    redrawn(plot, before, SHOTS / "02_eta_after.png", "the η explorer's plot to change")
 
     cell = code_cell(p, "sequence_explorer(sequences, eta=2.0)")
     readout = cell.locator(".widget-readout")
@@ -160,10 +164,8 @@ def test_02_sliders_redraw_the_plots(page, lab):
     cell.locator(".noUi-handle").focus()
     for _ in range(4):  # 2**(1 - 4 * 0.25): η = 1
         p.keyboard.press("ArrowLeft")
-    wait_for(lambda: readout.inner_text().strip() == "1", "the η readout to move to 1")
-    time.sleep(1.5)
-    after = pixels(plot, SHOTS / "02_sequence_after.png")
-    assert changed(before, after) > 0.001, "the sequence explorer's plot did not change"
+    wait_for(lambda: readout.inner_text().strip() == "1", "the η readout to move to 1", timeout=60)
+    redrawn(plot, before, SHOTS / "02_sequence_after.png", "the sequence explorer's plot to change")
     # its title changed with η, and so did its count (the static plot above keeps "maze, greedy η = 2")
     titles = run_new_cell(p, SEQUENCE_TITLES).splitlines()
     old = [t for t in titles if t.startswith("maze, greedy η = 2:")]
@@ -184,14 +186,12 @@ def test_02_sliders_redraw_the_plots(page, lab):
     button.click()
     tables = box.locator(".msr-playground-tables")
     tables.wait_for(timeout=PLAYGROUND_TIMEOUT_S * 1000)
-    time.sleep(1)  # the last redraw
-    after = pixels(plot, SHOTS / "02_playground_after.png")
+    redrawn(plot, before, SHOTS / "02_playground_after.png", "the playground's plot to change", at_least=0.01)
+    bar = box.locator(".progress-bar")
+    wait_for(lambda: "width: 100%" in (bar.get_attribute("style") or ""), "the progress bar to fill", timeout=30)
     box.screenshot(path=str(SHOTS / "02_playground.png"))
-    assert changed(before, after) > 0.01, "the playground's plot did not change after training"
     text = tables.inner_text()
     assert "E_c per setting" in text and "paired by seed" in text and "DQN + MSR (η=2)" in text, text
-    bar = box.locator(".progress-bar")
-    assert "width: 100%" in (bar.get_attribute("style") or ""), bar.get_attribute("style")
     assert "progress-bar-success" in (bar.get_attribute("class") or ""), bar.get_attribute("class")
     assert "agents × 200 episodes in" in box.inner_text()
     assert button.is_enabled()
