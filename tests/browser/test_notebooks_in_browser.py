@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from playwright.sync_api import Error as PlaywrightError
 
 RUN_TIMEOUT_S = 150
 PLAYGROUND_TIMEOUT_S = 90
@@ -90,8 +91,16 @@ def pixels(locator, path) -> np.ndarray:
 
 def redrawn(plot, before: np.ndarray, path, what: str, at_least: float = 0.001, timeout: float = 60):
     """Wait until the plot's picture differs from `before` in more than `at_least` of its pixels (a
-    widget redraws in about a second here, later on a loaded machine); the last look is saved."""
-    wait_for(lambda: changed(before, pixels(plot, path)) > at_least, what, timeout=timeout, every=1)
+    widget redraws in about a second here, later on a loaded machine); the last look is saved. A
+    look that catches the picture being replaced (not attached to the page) is a look that failed."""
+
+    def differs():
+        try:
+            return changed(before, pixels(plot, path)) > at_least
+        except PlaywrightError:
+            return False
+
+    wait_for(differs, what, timeout=timeout, every=1)
 
 
 def changed(a: np.ndarray, b: np.ndarray) -> float:
