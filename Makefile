@@ -98,14 +98,14 @@ data/recordings/uav_dqn_msr.rrd: | $(STAMP)
 	$(PY) -m msr_tutorial train --env uav --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 2000 \
 		--record $@ --record-every 400 --save-model data/models/uav_dqn_msr --out data/runs/uav_dqn_msr --no-progress
 
-# The same for LunarLander (η = 5; lunar preset), every 500 of 2000 episodes; frames as JPEG. Seed 3:
-# the study's best DQN seed (picked after the study, for a replay that shows a landing); its agents
-# are the study's seed-3 agents exactly (a run depends only on its seed). About 20 minutes.
+# The same for LunarLander (η = 5; lunar preset), every 1000 of 5000 episodes; frames as JPEG. Seed 3:
+# picked after a first 1000-episode study, for a replay that shows a landing; its agents are the
+# study's seed-3 agents exactly (a run depends only on its seed). About 55 minutes.
 data/recordings/lunar_dqn_msr.rrd: | $(STAMP)
 	mkdir -p data/recordings data/models data/runs
 	rm -rf data/runs/lunar_dqn_msr data/models/lunar_dqn_msr
-	$(PY) -m msr_tutorial train --env lunar --algo dqn --msr --eta 5 --baseline --seeds 3 --episodes 2000 \
-		--record $@ --record-every 500 --save-model data/models/lunar_dqn_msr --out data/runs/lunar_dqn_msr \
+	$(PY) -m msr_tutorial train --env lunar --algo dqn --msr --eta 5 --baseline --seeds 3 --episodes 5000 \
+		--record $@ --record-every 1000 --save-model data/models/lunar_dqn_msr --out data/runs/lunar_dqn_msr \
 		--no-progress
 
 # Throughput against Stable-Baselines3 (installs the peer into the venv); BENCH_ARGS=--quick for a short run.

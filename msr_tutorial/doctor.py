@@ -61,7 +61,7 @@ DATA_FILES = {
                   for f in ("config.json", "records.csv.gz", "evals.csv.gz", "greedy_eval.csv.gz")]
                  + _UAV_MODELS + ["short/dqn/models/dqn_msr2_s0.pt"],
     "lunar_study": [f"{p}/{f}" for p in ("dqn", "eta_sweep") for f in ("config.json", "records.csv.gz",
-                                                                        "greedy_eval.csv.gz")]
+                                                                        "evals.csv.gz", "greedy_eval.csv.gz")]
                    + ["dqn/models/dqn_s3.pt"],
 }
 """{folder of data/: the files in it the notebooks open by name}. Every other file there is checked too."""
