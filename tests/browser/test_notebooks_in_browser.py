@@ -1,4 +1,4 @@
-"""What a student sees: notebooks 02 and 00 opened, run and used in a real browser (see conftest).
+"""What a student sees: notebooks 02, 00 and 03 opened, run and used in a real browser (see conftest).
 
 Screenshots (tests/browser/screenshots/):
 - `02_eta_before.png`, `02_eta_after.png`: the η explorer before and after one → key on its slider;
@@ -16,6 +16,8 @@ Screenshots (tests/browser/screenshots/):
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
   see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
+- `03_fig8.png`: notebook 03's saved Fig. 8 as it opens (with the saved paired table and verdict
+  asserted shown); `03_viewer.png`: its inline viewer after Run All, asserted as for 00.
 """
 
 from __future__ import annotations
@@ -235,6 +237,34 @@ VIEWER_STATE = """async () => {
 }"""
 
 
+def expose_viewers(route):
+    """Serve rerun_notebook's widget.js with EXPOSE_VIEWERS appended (for `page.route`)."""
+    response = route.fetch()
+    route.fulfill(response=response, body=response.text() + EXPOSE_VIEWERS)
+
+
+def viewer_state(p, name: str):
+    """After Run All: wait until the inline viewer of the cell `viewer = show(recording)` shows a
+    recording, let it settle, save its picture and state (SHOTS/<name>_viewer.png, .json), and
+    return (its state, its blueprint as JSON text)."""
+    cell = code_cell(p, "viewer = show(recording)")
+    assert "asset server" not in cell.inner_text() and "Serving rerun" not in cell.inner_text()
+    cell.locator(".rerun_notebook canvas").wait_for(timeout=60_000)
+
+    def shown():
+        got = p.evaluate(VIEWER_STATE)
+        views = got.get("state", {}).get("views", [])
+        return got if views and got.get("state", {}).get("recordings") else None
+
+    # up to 240 s: 120 s ran out once on a loaded machine
+    wait_for(shown, "the viewer to show the recording", timeout=240, every=2)
+    time.sleep(3)  # let it settle: a lost blueprint is replaced by the automatic one within frames
+    got = p.evaluate(VIEWER_STATE)
+    cell.locator(".rerun_notebook").screenshot(path=str(SHOTS / f"{name}_viewer.png"))
+    (SHOTS / f"{name}_viewer_state.json").write_text(json.dumps(got, indent=1, ensure_ascii=False))
+    return got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
+
+
 SALTATION_X = ("def saltation_x(r_t, r_prev, sigma=1e-8): return ((r_t + sigma) - (r_prev + sigma)) "
                "/ min(abs(r_t + sigma), abs(r_prev + sigma)) + np.sign(r_t - r_prev)")
 """A right answer to exercise 00.1 on one line (the editor indents typed newlines)."""
@@ -294,32 +324,10 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     load won the race for the blueprint, on the second, empty recording in the viewer's sources.
     """
     p = page.page
-
-    def expose(route):
-        response = route.fetch()
-        route.fulfill(response=response, body=response.text() + EXPOSE_VIEWERS)
-
-    p.route("**/widget.js", expose)
+    p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "00_start_here.ipynb")
     run_all(p, "00")
-
-    cell = code_cell(p, "viewer = show(recording)")
-    assert "asset server" not in cell.inner_text() and "Serving rerun" not in cell.inner_text()
-    canvas = cell.locator(".rerun_notebook canvas")
-    canvas.wait_for(timeout=60_000)
-
-    def shown():
-        got = p.evaluate(VIEWER_STATE)
-        views = got.get("state", {}).get("views", [])
-        return got if views and got.get("state", {}).get("recordings") else None
-
-    # up to 240 s: 120 s ran out once on a loaded machine
-    got = wait_for(shown, "the viewer to show the recording", timeout=240, every=2)
-    time.sleep(3)  # let it settle: a lost blueprint is replaced by the automatic one within frames
-    got = p.evaluate(VIEWER_STATE)
-    cell.locator(".rerun_notebook").screenshot(path=str(SHOTS / "00_viewer.png"))
-    (SHOTS / "00_viewer_state.json").write_text(json.dumps(got, indent=1, ensure_ascii=False))
-    state, blueprint = got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
+    state, blueprint = viewer_state(p, "00")
     names = sorted(v.get("name") or "" for v in state["views"])
     assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
     assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
@@ -334,3 +342,29 @@ def _timing(request):
     start = time.time()
     yield
     print(f"{request.node.name}: {time.time() - start:.0f} s")
+
+
+def test_03_saved_results_show_and_the_replay_plays(page, lab):
+    """Notebook 03 as a student opens it: before anything runs, the saved Fig. 8, the paired table and
+    the verdict show; then Run All (quick mode) raises nothing, and the inline viewer shows
+    data/recordings/lunar_dqn_msr.rrd in the layout saved with it, as one recording."""
+    p = page.page
+    p.route("**/widget.js", expose_viewers)
+    open_notebook(p, lab, "03_lunar_lander.ipynb")
+    fig8 = code_cell(p, 'ax.set_title("Fig. 8: DQN, DQN + MSR')
+    fig8.locator(".jp-OutputArea img").wait_for(timeout=90_000)
+    fig8.screenshot(path=str(SHOTS / "03_fig8.png"))
+    table = code_cell(p, "stats = paired(tables")
+    wait_for(lambda: shown_text(table, "mean return, episodes 4001–5000"), "the saved paired table", timeout=90)
+    assert "η = 10" in table.inner_text(), table.inner_text()[:500]
+    verdict = p.locator(".jp-MarkdownCell").filter(has_text="Verdict: η = 5 and η = 1 on 10 seeds")
+    wait_for(lambda: verdict.count() == 1, "the verdict's cell")
+    wait_for(lambda: shown_text(verdict, "no significant difference"), "the verdict's text", timeout=90)
+
+    run_all(p, "03")
+    state, blueprint = viewer_state(p, "03")
+    names = sorted(v.get("name") or "" for v in state["views"])
+    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
+    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
+    assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    assert page.own_errors() == []
