@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import io
 import os
 import shutil
@@ -494,28 +495,24 @@ export default {
 with one change: when a view of it says "ready", the file's bytes (`_rrd`, part of the widget's
 first state) go straight to that view, instead of a message from the kernel."""
 
-_FILE_VIEWER = None
 
-
+@functools.cache
 def _file_viewer_class():
     """`rerun_notebook.Viewer` with the recording's bytes in its state (see `show`), or None when
     the viewer's assets are inlined (`RERUN_NOTEBOOK_ASSET=inline`: no URL to import them from)."""
-    global _FILE_VIEWER
-    if _FILE_VIEWER is None:
-        import json
+    import json
 
-        import rerun_notebook
-        import traitlets
+    import rerun_notebook
+    import traitlets
 
-        if not str(rerun_notebook.ESM_MOD).startswith(("http://", "https://")):
-            return None
+    if not str(rerun_notebook.ESM_MOD).startswith(("http://", "https://")):
+        return None
 
-        class FileViewer(rerun_notebook.Viewer):
-            _esm = FILE_VIEWER_ESM % json.dumps(str(rerun_notebook.ESM_MOD))
-            _rrd = traitlets.Bytes().tag(sync=True)
+    class FileViewer(rerun_notebook.Viewer):
+        _esm = FILE_VIEWER_ESM % json.dumps(str(rerun_notebook.ESM_MOD))
+        _rrd = traitlets.Bytes().tag(sync=True)
 
-        _FILE_VIEWER = FileViewer
-    return _FILE_VIEWER
+    return FileViewer
 
 
 def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
