@@ -9,14 +9,18 @@ Importing the package registers `msr_tutorial/GridMaze-v0` with Gymnasium.
 
 from pathlib import Path
 
-from . import envs
-from .config import Config
-from .metrics import average_reward, convergence_episode, hit_rate, summarize
-from .msr import magnify, msr_reward
-from .records import frame, provenance, read_records, select, write_records
-from .train import train
+from . import kernels
 
-__all__ = ["envs", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
+kernels.apply()  # MSR_KERNELS=compatible: before torch chooses its kernels (msr_tutorial.kernels)
+
+from . import envs  # noqa: E402
+from .config import Config  # noqa: E402
+from .metrics import average_reward, convergence_episode, hit_rate, summarize  # noqa: E402
+from .msr import magnify, msr_reward  # noqa: E402
+from .records import frame, provenance, read_records, select, write_records  # noqa: E402
+from .train import train  # noqa: E402
+
+__all__ = ["envs", "kernels", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
            "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward", "summarize"]
 __version__ = "0.1.0"
 

@@ -74,6 +74,36 @@ def _ray():
     return ray
 
 
+KERNEL_VARS = ("MSR_KERNELS", "MKL_CBWR", "ATEN_CPU_CAPABILITY")
+"""The environment variables of a kernel setting, handed to every Ray worker."""
+
+STARTUP_TRIES = 3
+"""Tries to start a local Ray instance (Ray waits 30 s for its raylet each time; on a loaded
+2-core machine one try can run out)."""
+
+
+def _init_ray(ray, address, runtime_env) -> None:
+    """`ray.init` for a study: a local instance (address None) that does not come up in time is
+    tried again, then one line with what to do, instead of an exception from Ray's internals."""
+    for attempt in range(1, STARTUP_TRIES + 1):
+        try:
+            ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
+                     log_to_driver=False, logging_level="ERROR", configure_logging=False, runtime_env=runtime_env)
+            return
+        except ConnectionError as e:
+            raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
+                             f"--address out for a local one") from None
+        except Exception as e:
+            if "timed out during startup" not in str(e):
+                raise
+            ray.shutdown()
+            if attempt == STARTUP_TRIES:
+                load = ", ".join(f"{v:.1f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+                raise ValueError(f"Ray's local instance did not start ({STARTUP_TRIES} tries of 30 s; load "
+                                 f"average {load} on {os.cpu_count()} cores): rerun when the machine is less "
+                                 f"busy (the study resumes), or use --engine local") from None
+
+
 def _result_files(folder: Path) -> dict[str, bytes]:
     """A finished chunk's files (records, evaluations, config, models) as {relative path: bytes}."""
     files = [p for p in folder.rglob("*") if p.is_file() and not p.name.startswith(".")
@@ -161,13 +191,10 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
         ray = _ray()
         package = str(Path(__file__).resolve().parent)
         on_term = signal.getsignal(signal.SIGTERM)
-        try:
-            ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
-                     log_to_driver=False, logging_level="ERROR", configure_logging=False,
-                     runtime_env={"py_modules": [package], "excludes": ["__pycache__"]})
-        except ConnectionError as e:
-            raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
-                             f"--address out for a local one") from None
+        # The workers compute with the driver's kernel setting (msr_tutorial.kernels).
+        env_vars = {k: os.environ[k] for k in KERNEL_VARS if k in os.environ}
+        _init_ray(ray, address, runtime_env={"py_modules": [package], "excludes": ["__pycache__"],
+                                             "env_vars": env_vars})
         terminated = []
         if on_term is not None and threading.current_thread() is threading.main_thread():
             def on_sigterm(signum, frame):  # Ray's driver installs its own handler, which aborts the process

@@ -13,7 +13,11 @@ report; report()`. The checks:
   a git-lfs pointer, an empty or a truncated file fails with its name;
 - rerun's notebook viewer has its assets (widget.js, the viewer's wasm) on this machine, and
   RERUN_NOTEBOOK_ASSET does not send the browser to the internet for them;
-- ipywidgets' and anywidget's JupyterLab extensions (the widgets' front end) are installed.
+- ipywidgets' and anywidget's JupyterLab extensions (the widgets' front end) are installed;
+- which kernels torch computes with here (CPU capability, BLAS and MKL's branch, the setting of
+  `MSR_KERNELS`) and whether the committed data's tables are this machine's bit for bit: the first
+  `REPRO_EPISODES` episodes of `REPRO_PART` are trained again (a few seconds) and compared with the
+  committed table (informational: on another CPU the digits differ, the statistics do not).
 
 This module imports only the standard library at the top, and the package's modules inside the
 data check, so `python msr_tutorial/doctor.py` runs (and says what is missing) even where
@@ -35,7 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["Check", "checks", "report", "check_python", "check_packages", "check_kernel", "check_data",
-           "check_viewer_assets", "check_widgets", "DATA_FILES"]
+           "check_viewer_assets", "check_widgets", "check_reproducibility", "DATA_FILES"]
 
 ROOT = Path(__file__).resolve().parent.parent
 """The repository: environment.txt, data/, notebooks/."""
@@ -67,6 +71,10 @@ DATA_FILES = {
 """{folder of data/: the files in it the notebooks open by name}. Every other file there is checked too."""
 
 LFS_POINTER = b"version https://git-lfs.github.com/spec/"
+
+REPRO_PART, REPRO_EPISODES = "uav_study/short/dqn", 150
+"""The committed study part whose first episodes doctor trains again (20 agents, about 3 s):
+an agent's first episodes do not depend on how many follow."""
 
 
 @dataclass
@@ -366,12 +374,51 @@ def check_widgets(paths: list[Path] | None = None) -> Check:
     return Check(what, True, ", ".join(found))
 
 
+def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: int = REPRO_EPISODES) -> Check:
+    """The kernels in force, and whether `part`'s first `episodes` episodes come out of this
+    machine bit for bit (ok either way: it says what a rerun here gives; a failure only where the
+    check cannot run)."""
+    import dataclasses
+
+    import numpy as np
+
+    from msr_tutorial import Config, kernels, read_records, train
+
+    what = "reproducibility"
+    try:
+        here = kernels.in_force()
+    except ValueError as e:
+        return Check(what, False, str(e).split(" (README")[0], f"unset {kernels.ENV_VAR} or set it to one of "
+                     f"{', '.join(kernels.SETTINGS)}")
+    folder = root / "data" / part
+    try:
+        saved = json.loads((folder / "config.json").read_text())
+        fields = {f.name for f in dataclasses.fields(Config)}
+        config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved["config"].items()
+                           if k in fields})
+        committed = read_records(folder / "records.csv.gz")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return Check(what, False, f"data/{part} cannot be read ({e})", "see the data/ lines above")
+    config = dataclasses.replace(config, episodes=episodes, eval_every=0, checkpoint_every=0)
+    rerun = train(config, progress=False)
+    committed = committed[committed["episode"] <= episodes].reset_index(drop=True)
+    differ = [c for c in rerun.columns if not np.array_equal(rerun[c].to_numpy(), committed[c].to_numpy(),
+                                                             equal_nan=rerun[c].dtype.kind == "f")]
+    detail = f"{kernels.describe(here)}; data/{part}'s first {episodes} episodes, trained again here, "
+    if not differ:
+        return Check(what, True, detail + "are the committed ones bit for bit: reruns give the committed digits")
+    return Check(what, True, detail + f"differ in {', '.join(differ)}: data/ was made on a CPU whose kernels "
+                 f"round differently, so a rerun's digits differ here; the statistics and verdicts do not "
+                 f"(README, 'Reproducibility')")
+
+
 def checks(root: Path = ROOT, kernel: str = KERNEL) -> list[Check]:
     """Every check, in order; none raises (a check that cannot run is a failed check)."""
     out = []
     for name, run in (("python", check_python), ("packages", lambda: check_packages(root)),
                       (f"kernel {kernel}", lambda: check_kernel(kernel)), ("data", lambda: check_data(root)),
-                      ("rerun viewer assets", check_viewer_assets), ("widgets front end", check_widgets)):
+                      ("rerun viewer assets", check_viewer_assets), ("widgets front end", check_widgets),
+                      ("reproducibility", lambda: check_reproducibility(root))):
         try:
             result = run()
         except Exception as e:  # a check's own bug: a failed line, not a traceback

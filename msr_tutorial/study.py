@@ -234,18 +234,28 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
 
     from .checkpoints import read_checked, write_checked
     from .evaluate import read_eval, read_evals, write_eval, write_evals
+    from .kernels import describe, same_results
     from .records import atomic_write_bytes, read_records, write_records
     from .train import _completed_table, check_digests, check_same_config, digests, read_run_config
 
     chunks, out = [Path(c) for c in chunks], Path(out_dir)
     seen: list[int] = []
     made_from = []  # the chunks' commands
+    kernels: list = []  # every sitting's kernels, of every chunk
     for c in chunks:
         saved = read_run_config(c / "config.json")
         made_from.append(saved["command"])
         if not saved["complete"]:
             raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
         check_digests(c, saved)
+        for k in saved.get("kernels") or [None]:
+            if kernels and not same_results(kernels[0], k):
+                raise ValueError(f"{c} was computed with other kernels than {chunks[0]} "
+                                 f"({describe(k) if k else 'not recorded'}; the first: "
+                                 f"{describe(kernels[0]) if kernels[0] else 'not recorded'}), so the merged part "
+                                 f"would not be the part run whole; rerun the chunks on one kind of CPU, or all "
+                                 f"with MSR_KERNELS=compatible (README, 'Reproducibility')")
+            kernels.append(k)
         seeds = tuple(saved["config"].get("seeds", ()))
         try:
             check_same_config(saved["config"], replace(config, seeds=seeds), c / "config.json")
@@ -279,6 +289,6 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
             write_checked(out / "models" / path.name, state)
     tables = ["records.csv.gz"] + (["evals.csv.gz"] if config.eval_every else [])
     meta = {"config": dataclasses.asdict(config), "command": command, "complete": True,
-            "sha256": digests(out, tables), "chunks": made_from}
+            "sha256": digests(out, tables), "chunks": made_from, "kernels": kernels[:1]}
     atomic_write_bytes(out / "config.json", json.dumps(meta, indent=2).encode())
     return out

@@ -24,6 +24,7 @@ import torch
 from .config import Config
 from .dqn import DQN, linear_epsilon
 from .envs import make_env, success_of
+from .kernels import in_force
 from .msr import MSRTransform
 from .records import atomic_write_bytes, frame, remove_temporaries, write_records
 from .replay import ReplayBuffer
@@ -283,13 +284,14 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     out = Path(out_dir)
     check_writable(out)
     ckpt, records_path, config_path = out / "checkpoint.pt", out / records_file, out / "config.json"
-    meta = {"config": dataclasses.asdict(config), "command": command}
+    meta = {"config": dataclasses.asdict(config), "command": command, "kernels": [in_force()]}
     remove_temporaries(out, [ckpt.name, records_path.name, config_path.name, "evals.csv.gz"])
     if model_dir is not None:
         remove_temporaries(model_dir, [f"{s['agent']}.pt" for s in config.agents()])
     if config_path.exists():
         old = read_run_config(config_path)
         meta["command"] = old.get("command") or command
+        meta["kernels"] = resumed_kernels(old.get("kernels"), meta["kernels"][0])
         if not resume:
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")
@@ -327,6 +329,16 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         save_models(trainer, model_dir)
     ckpt.unlink(missing_ok=True)
     return table
+
+
+def resumed_kernels(saved, now: dict) -> list:
+    """A run's `kernels` record after a resume: the kernels of every sitting that computed with
+    others than the one before (one entry: the whole run computed with the same kernels). Runs
+    made before the record start theirs with None (not known)."""
+    from .kernels import same_results
+
+    kept = list(saved) if isinstance(saved, list) and saved else [None]
+    return kept if same_results(kept[-1], now) else [*kept, now]
 
 
 def digests(folder: Path, names) -> dict:

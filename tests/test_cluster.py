@@ -118,3 +118,23 @@ def test_ray_options_need_the_ray_engine(tmp_path):
     run = _cli("study", "maze", "--chunk-seeds", "1", "--out", str(tmp_path))
     out, err = run.communicate(timeout=60)
     assert run.returncode == 2 and "--chunk-seeds and --address go with --engine ray" in err
+
+
+def test_a_local_instance_that_does_not_start_in_time_is_one_line(tmp_path, monkeypatch):
+    """Ray's "node timed out during startup" (a loaded machine) is tried again, then one line."""
+    tries = []
+
+    class SlowRay:
+        def init(self, **kw):
+            tries.append(kw["runtime_env"]["env_vars"])
+            raise Exception("The current node timed out during startup. This could happen because ...")
+
+        def shutdown(self):
+            pass
+
+    monkeypatch.setattr(cluster, "_ray", SlowRay)
+    monkeypatch.setenv("MSR_KERNELS", "compatible")
+    with pytest.raises(ValueError, match="Ray's local instance did not start .* use --engine local"):
+        cluster.run_study_ray("maze", tmp_path, progress=False, **SMALL)
+    assert len(tries) == cluster.STARTUP_TRIES
+    assert tries[0]["MSR_KERNELS"] == "compatible"  # the workers compute with the driver's kernel setting

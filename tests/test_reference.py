@@ -1,35 +1,58 @@
-"""The trainer reproduces reference record tables exactly: a guard for speed work and refactors.
+"""The trainer against stored record tables: a guard for speed work, refactors and other CPUs.
 
-- `reference_<algo>.csv.gz` were made by the trainer before the speed work (autograd and a
-  per-layer `torch.optim.Adam(foreach=True)`). With `fused_adam=False`, today's fast update
-  (hand-written backward, flat parameters, cached draws) reproduces them bit for bit, and so does
-  `update="autograd"` (`DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam`), fused or not.
-- `reference_fused_<algo>.csv.gz` pin the default (fused Adam, whose rounding differs in the last
-  bit) against unintended changes.
-- `v1_<name>.csv.gz` were made at commit 0fb18bd (before the restructuring into config.py,
-  checkpoints.py, rollouts.py, Gymnasium vector envs and pandas tables, when MSR ran inside the
-  replay buffer) on the maze (`V1_CONFIGS`); today's trainer reproduces them bit for bit. Its UAV
-  tables were retired when eq. 14's target term was added to the env, its LunarLander table when
-  every LunarLander episode got an explicit reset seed (`envs.replayable`).
-- `v2_<name>.csv.gz` (`V2_CONFIGS`) were made by the autograd update: the UAV ones when eq. 14 got
-  its target term and Dueling DQN its two streams (the commit after 0dd7393), the LunarLander
-  one when its episodes got explicit reset seeds.
-- `reference_dueling.csv.gz` and `reference_fused_dueling.csv.gz` were remade then too, by the
-  autograd update (the single-layer dueling head before it has no successor to compare with).
-After an intended change of learning, rewrite the fused ones and say so in the commit:
-    python tests/test_reference.py
+Bit for bit is a property of the kernels (msr_tutorial.kernels; README, "Reproducibility"), so:
+
+- `compatible/<name>.csv.gz` are the 12 reference runs below (`CASES`) made under the compatible
+  kernels (`MSR_KERNELS=compatible`: oneMKL's COMPATIBLE branch, ATen's AVX2 kernels), with the
+  kernels recorded in `compatible/KERNELS.json`. A subprocess trains the same runs under the same
+  setting, and they must equal the tables **bit for bit** wherever those kernels are in force:
+  every x86-64 CPU with AVX2 (checked on an AMD EPYC with AVX-512, natively and with ATen's
+  AVX-512 kernels forced). Where they are not (arm64, no MKL, `ATEN_CPU_CAPABILITY=default`
+  forced), the tolerance rule below.
+- The earlier tables (`reference_*`, `v1_*`, `v2_*`) were made with native kernels on a CPU whose
+  kernels were not recorded (their td_loss differs here from the first update); today's native
+  run must be within the tolerance rule of them. `reference_*` were made before the speed work
+  (autograd and a per-layer `torch.optim.Adam(foreach=True)`), `reference_fused_*` by the fused
+  default; `v1_*` at commit 0fb18bd (before the restructuring, when MSR ran inside the replay
+  buffer); `v2_*` by the autograd update when eq. 14 got its target term, Dueling DQN its two
+  streams and LunarLander episodes explicit reset seeds.
+- Same-machine identities are exact everywhere: the readable update (autograd, torch.optim.Adam)
+  gives the fast update's table, fused or foreach.
+
+**The tolerance rule** (`assert_within_rounding`): over each agent's first `TOLERANCE_EPISODES`
+episodes every column but `td_loss` is exact and `td_loss` is within `TD_LOSS_RTOL` (relative).
+Measured: another CPU's kernels move td_loss by at most 2.2e-7 relative in those episodes (5e-6
+over all 60), and the first episode whose trajectory differs is 55 (a greedy action flipped by a
+rounding). The rule fails on a changed hyper-parameter (γ 0.99 → 0.98: td_loss 6 % off from the
+first update); it cannot see a one-ulp change of the update (the learning rate one float32 ulp
+up moves td_loss by 1e-6, as another CPU does) — only the exact comparison can, and does.
+
+After an intended change of learning, remake the compatible tables and say so in the commit:
+    MSR_KERNELS=compatible python tests/test_reference.py
 """
 
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from msr_tutorial import Config, read_records, train, write_records
+from msr_tutorial import Config, kernels, read_records, train, write_records
 from msr_tutorial.records import COLUMNS
 
 DATA = Path(__file__).parent / "data"
+COMPATIBLE = DATA / "compatible"
 ALGOS = ("dqn", "double", "dueling")
+TOLERANCE_EPISODES = 30
+TD_LOSS_RTOL = 1e-5
+"""The tolerance rule: 1e-5 is about 80 float32 ulps, 45 times the largest difference measured."""
 
 
 def reference_config(algo: str, fused_adam: bool, update: str = "fast") -> Config:
@@ -58,6 +81,14 @@ V1_CONFIGS = {
 }
 """The short runs that made `v1_<name>.csv.gz` at commit 0fb18bd."""
 
+CASES = {
+    **{f"reference{'_fused' if f else ''}_{a}": (lambda a=a, f=f: reference_config(a, f))
+       for a in ALGOS for f in (False, True)},
+    **{f"v1_{k}": v for k, v in V1_CONFIGS.items()},
+    **{f"v2_{k}": v for k, v in V2_CONFIGS.items()},
+}
+"""{table name: its run's config}: the reference runs (each a few seconds)."""
+
 
 def assert_same_table(table, expected):
     assert list(table.columns) == list(COLUMNS)
@@ -65,38 +96,93 @@ def assert_same_table(table, expected):
         np.testing.assert_array_equal(table[col].to_numpy(), expected[col].to_numpy(), err_msg=col)
 
 
-@pytest.mark.parametrize("fused", [False, True], ids=["before-speed-work", "fused"])
-@pytest.mark.parametrize("algo", ALGOS)
-def test_trainer_reproduces_reference_table(algo, fused):
-    expected = read_records(DATA / f"reference{'_fused' if fused else ''}_{algo}.csv.gz")
-    assert_same_table(train(reference_config(algo, fused), progress=False), expected)
+def assert_within_rounding(table, expected):
+    """The tolerance rule (module docstring): over each agent's first TOLERANCE_EPISODES episodes,
+    every column exact but td_loss, td_loss within TD_LOSS_RTOL."""
+    assert list(table.columns) == list(COLUMNS)
+    first = table["episode"].to_numpy() <= TOLERANCE_EPISODES
+    assert np.array_equal(first, expected["episode"].to_numpy() <= TOLERANCE_EPISODES), "episode"
+    for col in COLUMNS:
+        got, want = table[col].to_numpy()[first], expected[col].to_numpy()[first]
+        if col == "td_loss":
+            np.testing.assert_allclose(got, want, rtol=TD_LOSS_RTOL, atol=0, err_msg=col)
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=col)
+
+
+@functools.cache
+def native_table(name: str, **changes):
+    """This process's run of a reference case (native kernels unless MSR_KERNELS says otherwise)."""
+    return train(dataclasses.replace(CASES[name](), **changes), progress=False)
+
+
+def write_tables(out: Path) -> dict:
+    """Train every case into `out`/<name>.csv.gz, with the kernels in force in `out`/KERNELS.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name, config in CASES.items():
+        write_records(out / f"{name}.csv.gz", train(config(), progress=False))
+    made_with = kernels.in_force()
+    (out / "KERNELS.json").write_text(json.dumps(made_with, indent=2) + "\n")
+    return made_with
+
+
+@pytest.fixture(scope="module")
+def compatible_run(tmp_path_factory):
+    """The cases trained in a subprocess under the compatible kernels: (folder, its kernels)."""
+    out = tmp_path_factory.mktemp("compatible")
+    env = {**os.environ, kernels.ENV_VAR: "compatible"}
+    done = subprocess.run([sys.executable, __file__, "--out", str(out)], env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out, json.loads((out / "KERNELS.json").read_text())
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run):
+    """Bit for bit where the tables' kernels are in force, else within rounding."""
+    out, made_with = compatible_run
+    stored = json.loads((COMPATIBLE / "KERNELS.json").read_text())
+    table, expected = read_records(out / f"{name}.csv.gz"), read_records(COMPATIBLE / f"{name}.csv.gz")
+    if kernels.same_results(made_with, stored):
+        assert_same_table(table, expected)
+    else:
+        assert_within_rounding(table, expected)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_today_s_trainer_is_within_rounding_of_the_earlier_tables(name):
+    assert_within_rounding(native_table(name), read_records(DATA / f"{name}.csv.gz"))
 
 
 @pytest.mark.parametrize("fused", [False, True], ids=["foreach", "fused"])
 @pytest.mark.parametrize("algo", ALGOS)
 def test_autograd_update_equals_fast_update(algo, fused):
     """The readable update (autograd, torch.optim.Adam) and the fast one give the same table."""
-    expected = read_records(DATA / f"reference{'_fused' if fused else ''}_{algo}.csv.gz")
-    assert_same_table(train(reference_config(algo, fused, update="autograd"), progress=False), expected)
+    name = f"reference{'_fused' if fused else ''}_{algo}"
+    assert_same_table(native_table(name, update="autograd"), native_table(name))
 
 
 def test_autograd_update_on_the_maze_with_msr():
-    config = V1_CONFIGS["maze_autograd_ref"]()
-    expected = read_records(DATA / "v1_maze_autograd_ref.csv.gz")
-    assert_same_table(train(Config(**{**config.__dict__, "update": "autograd"}), progress=False), expected)
+    assert_same_table(native_table("v1_maze_autograd_ref", update="autograd"), native_table("v1_maze_autograd_ref"))
 
 
-@pytest.mark.parametrize("name", list(V1_CONFIGS))
-def test_trainer_reproduces_version_1(name):
-    assert_same_table(train(V1_CONFIGS[name](), progress=False), read_records(DATA / f"v1_{name}.csv.gz"))
+def test_the_tolerance_rule_catches_a_changed_hyperparameter():
+    with pytest.raises(AssertionError, match="td_loss|steps|raw_return"):
+        assert_within_rounding(native_table("reference_fused_dqn", gamma=0.98), native_table("reference_fused_dqn"))
 
 
-@pytest.mark.parametrize("name", list(V2_CONFIGS))
-def test_trainer_reproduces_the_uav_references(name):
-    """Fast update, fused Adam (the default) against the autograd update's table."""
-    assert_same_table(train(V2_CONFIGS[name](), progress=False), read_records(DATA / f"v2_{name}.csv.gz"))
+def test_the_exact_comparison_catches_a_one_ulp_change_of_the_update():
+    lr = CASES["reference_fused_dqn"]().lr
+    one_ulp_up = float(np.nextafter(np.float32(lr), np.float32(1)))  # the learning rate, one float32 ulp up
+    with pytest.raises(AssertionError, match="td_loss"):
+        assert_same_table(native_table("reference_fused_dqn", lr=one_ulp_up), native_table("reference_fused_dqn"))
 
 
 if __name__ == "__main__":
-    for algo in ALGOS:
-        write_records(DATA / f"reference_fused_{algo}.csv.gz", train(reference_config(algo, True), progress=False))
+    if sys.argv[1:2] == ["--out"]:
+        write_tables(Path(sys.argv[2]))
+    elif kernels.in_force()["setting"] != "compatible":
+        sys.exit("remake the stored tables under the compatible kernels: MSR_KERNELS=compatible python "
+                 "tests/test_reference.py")
+    else:
+        print(write_tables(COMPATIBLE))

@@ -1,0 +1,111 @@
+"""The kernel setting (msr_tutorial.kernels): applied before torch, recorded by every run, and
+chunks of a study computed with kernels that cannot give the same tables are never merged."""
+
+import gzip
+import json
+import os
+import platform
+import subprocess
+import sys
+
+import pytest
+
+from msr_tutorial import Config, kernels, train
+from msr_tutorial.train import resumed_kernels
+
+X86_MKL = platform.machine() in ("x86_64", "AMD64") and kernels.in_force()["blas"] == "mkl"
+
+
+def _python(code: str, **env):
+    done = subprocess.run([sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def _cli(*args, **env):
+    return subprocess.run([sys.executable, "-m", "msr_tutorial", *args], env={**os.environ, **env},
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.skipif(not X86_MKL, reason="the compatible kernels are oneMKL's and ATen's x86-64 ones")
+def test_the_compatible_setting_is_in_force_after_import():
+    code = "import json, msr_tutorial; print(json.dumps(msr_tutorial.kernels.in_force()))"
+    k = json.loads(_python(code, MSR_KERNELS="compatible"))
+    assert (k["setting"], k["cpu_capability"], k["mkl_branch"]) == ("compatible", "AVX2", "COMPATIBLE")
+    native = json.loads(_python(code, MSR_KERNELS="native"))
+    assert native["setting"] == "native" and native["mkl_branch"] != "COMPATIBLE"
+
+
+@pytest.mark.skipif(not X86_MKL, reason="the compatible kernels are oneMKL's and ATen's x86-64 ones")
+def test_a_setting_that_came_too_late_is_not_called_compatible():
+    code = ("import os, torch; torch.ones(3).sum(); torch.ones(64, 64) @ torch.ones(64, 64); "
+            "os.environ['MSR_KERNELS'] = 'compatible'; import msr_tutorial; "
+            "print(msr_tutorial.kernels.in_force()['setting'])")
+    assert _python(code).strip() == "compatible (not in force)"
+
+
+def test_an_unknown_setting_is_one_line(tmp_path):
+    done = _cli("train", "--episodes", "2", "--out", str(tmp_path / "run"), MSR_KERNELS="fastest")
+    assert done.returncode == 2 and "MSR_KERNELS='fastest' is not a kernel setting" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_run_records_the_kernels_it_computed_with(tmp_path):
+    train(Config(seeds=(0,), episodes=3, hidden=(8,)), out_dir=tmp_path, progress=False)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["kernels"] == [kernels.in_force()]
+
+
+def test_a_resume_with_other_kernels_is_recorded():
+    here = kernels.in_force()
+    other = {**here, "cpu": "another CPU"}
+    assert resumed_kernels([here], here) == [here]
+    assert resumed_kernels([here], other) == [here, other]
+    assert resumed_kernels(None, here) == [None, here]  # a run made before the record
+
+
+def test_which_kernels_give_the_same_tables():
+    a = {"setting": "native", "cpu_capability": "AVX512", "blas": "mkl", "mkl_branch": "OFF", "torch": "2.13.0+cpu",
+         "machine": "x86_64", "cpu": "AMD EPYC"}
+    assert kernels.same_results(a, dict(a))
+    assert not kernels.same_results(a, {**a, "cpu": "Intel(R) Xeon(R) Platinum"})  # native: one CPU model only
+    assert not kernels.same_results(a, {**a, "cpu_capability": "DEFAULT"})
+    c = {**a, "setting": "compatible", "cpu_capability": "AVX2", "mkl_branch": "COMPATIBLE"}
+    assert kernels.same_results(c, {**c, "cpu": "Intel(R) Xeon(R) Platinum"})  # compatible: any x86-64 CPU
+    assert not kernels.same_results(c, {**c, "torch": "2.14.1+cpu"})
+    assert kernels.same_results(None, None) and not kernels.same_results(None, a)
+
+
+def _chunk(root, seeds, **env):
+    done = _cli("study", "maze", "--parts", "eta_sweep", "--seeds", seeds, "--episodes", "3", "--eval-episodes", "1",
+                "--no-progress", "--out", str(root), **env)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+def _merge(tmp_path, out, *roots, **env):
+    return _cli("study", "maze", "--parts", "eta_sweep", "--seeds", "0-1", "--episodes", "3", "--eval-episodes",
+                "1", "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots), **env)
+
+
+@pytest.mark.skipif(not X86_MKL, reason="forces ATen's capabilities of x86-64")
+def test_chunks_made_with_other_kernels_are_not_merged(tmp_path):
+    """A chunk made with ATen's default kernels beside one made with this CPU's: one line, nothing
+    merged. Both made under the compatible setting: merged, the part run whole under it."""
+    _chunk(tmp_path / "a", "0")
+    _chunk(tmp_path / "b", "1", ATEN_CPU_CAPABILITY="default")
+    done = _merge(tmp_path, tmp_path / "merged", tmp_path / "a", tmp_path / "b")
+    assert done.returncode == 2 and "was computed with other kernels" in done.stderr, done.stderr[-2000:]
+    assert "MSR_KERNELS=compatible" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "merged" / "eta_sweep" / "config.json").exists()
+
+    compatible = {"MSR_KERNELS": "compatible"}
+    _chunk(tmp_path / "ca", "0", **compatible)
+    _chunk(tmp_path / "cb", "1", **compatible)
+    _chunk(tmp_path / "whole", "0-1", **compatible)
+    done = _merge(tmp_path, tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb", **compatible)
+    assert done.returncode == 0, done.stderr[-2000:]
+    merged, whole = tmp_path / "cmerged" / "eta_sweep", tmp_path / "whole" / "eta_sweep"
+    for name in ("records.csv.gz", "greedy_eval.csv.gz"):
+        assert gzip.decompress((merged / name).read_bytes()) == gzip.decompress((whole / name).read_bytes())
+    assert json.loads((merged / "config.json").read_text())["kernels"][0]["setting"] == "compatible"
