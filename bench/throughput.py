@@ -10,6 +10,12 @@ the ε decay, so every step also runs the greedy forward: the steady state of mo
 each setting is timed several times; the table reports the median. The machine's float32 matmul
 peak (a large `torch.mm`) and the model's FLOPs per agent-step give the share of that peak
 the trainer reaches. The last line printed is one JSON object with every figure.
+
+    python bench/throughput.py --quick --kernels native,compatible
+
+compares kernel settings (msr_tutorial.kernels: `MSR_KERNELS`, which must be set before torch
+starts): our trainer alone, each setting in its own process, the settings taken in turn twice
+(so that both see the same load), the better round of each; the table gives the ratio to the first.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import torch
 
 import msr_tutorial  # noqa: F401  (registers the envs)
 from msr_tutorial.config import Config
+from msr_tutorial.kernels import in_force
 from msr_tutorial.train import Trainer, torch_settings
 
 SETTINGS = [("uav", 1), ("uav", 10), ("uav", 60), ("lunar", 1), ("lunar", 10)]
@@ -101,13 +108,55 @@ def flops_per_agent_step(env: str, obs_dim: int, n_actions: int, batch: int = 32
     return forward * (1 + 4 * batch)
 
 
+def compare_kernels(names: list[str], quick: bool, threads: int, rounds: int = 2) -> None:
+    """Our trainer's throughput under each kernel setting, one process each, in turn `rounds` times."""
+    import subprocess
+
+    from msr_tutorial.kernels import ENV_VAR, SETTINGS, describe
+
+    unknown = [n for n in names if n not in SETTINGS]
+    if unknown:
+        sys.exit(f"--kernels: {', '.join(unknown)} is not a setting; use names of {', '.join(SETTINGS)}")
+    best: dict[str, dict] = {}
+    for _ in range(rounds):
+        for name in names:
+            args = [sys.executable, __file__, "--no-peer", "--threads", str(threads)] + ["--quick"] * quick
+            done = subprocess.run(args, env={**os.environ, ENV_VAR: name}, capture_output=True, text=True, check=True)
+            run = json.loads(done.stdout.strip().splitlines()[-1])
+            print(f"  measured {name} ({describe(run['kernels'])})", file=sys.stderr, flush=True)
+            for r in run["results"]:
+                key = (r["env"], r["n_agents"])
+                kept = best.setdefault(name, {"kernels": run["kernels"], "rates": {}})["rates"]
+                kept[key] = max(kept.get(key, 0.0), r["ours_agent_steps_per_s"])
+    first = names[0]
+    print(f"\nOur trainer's agent-steps/s by kernel setting (the better of {rounds} rounds; ratio to {first})")
+    for name in names:
+        print(f"  {name}: {describe(best[name]['kernels'])}")
+    print(f"{'env':6} {'N':>3} " + " ".join(f"{n:>11}" for n in names) + " " + " ".join(
+        f"{n + '/' + first:>20}" for n in names[1:]))
+    ratios = {}
+    for key in best[first]["rates"]:
+        rates = [best[n]["rates"][key] for n in names]
+        ratios[f"{key[0]}_{key[1]}"] = [round(r / rates[0], 3) for r in rates[1:]]
+        print(f"{key[0]:6} {key[1]:>3} " + " ".join(f"{r:>11,.0f}" for r in rates) + " " + " ".join(
+            f"{r / rates[0]:>20.2f}" for r in rates[1:]))
+    print(json.dumps({"settings": {n: {"kernels": best[n]["kernels"], "rates": {f"{k[0]}_{k[1]}": v for k, v in
+                                                                                best[n]["rates"].items()}}
+                                   for n in names}, "ratios_to_first": ratios, "rounds": rounds}))
+
+
 def main() -> None:
     global THREADS  # noqa: PLW0603
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short timings (under 3 minutes)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads for our trainer (default 1)")
     parser.add_argument("--no-peer", action="store_true", help="skip Stable-Baselines3")
+    parser.add_argument("--kernels", metavar="A,B", default=None,
+                        help="compare kernel settings (e.g. native,compatible): our trainer only, a process each")
     args = parser.parse_args()
+    if args.kernels:
+        compare_kernels(args.kernels.split(","), args.quick, args.threads)
+        return
     THREADS = args.threads
     steps, repeats = (300, 3) if args.quick else (1500, 5)
 
@@ -138,7 +187,8 @@ def main() -> None:
         print(f"{r['env']:6} {r['n_agents']:>3} {r['threads']:>3} {r['ours_agent_steps_per_s']:>9,.0f} {sb3:>9} "
               f"{ratio:>7} {r['gflops']:>8.2f} {r['share_of_peak']:>8.1%}")
     print("(ours: N agents in one lockstep batch, agent-steps/s in total; SB3: one agent; ratio = ours / SB3)")
-    print(json.dumps({"machine": machine, "matmul_peak_gflops": {str(t): round(p, 1) for t, p in peaks.items()},
+    print(json.dumps({"machine": machine, "kernels": in_force(),
+                      "matmul_peak_gflops": {str(t): round(p, 1) for t, p in peaks.items()},
                       "steps": steps, "repeats": repeats, "results": results}))
 
 THREADS = 1

@@ -26,7 +26,7 @@ def test_every_check_passes_here(monkeypatch):
     assert lines[-1] == f"all {len(lines) - 1} checks passed: this machine is ready for the notebooks"
     names = [line[5:].split(":")[0].split(" (")[0] for line in lines[:-1]]
     assert names == ["python", "packages", "kernel msr-tutorial", *[f"data/{f}" for f in doctor.DATA_FILES],
-                     "rerun viewer assets", "widgets front end"]
+                     "rerun viewer assets", "widgets front end", "reproducibility"]
 
 
 def test_the_command_line():
@@ -34,13 +34,13 @@ def test_the_command_line():
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "doctor"], capture_output=True, text=True,
                           timeout=120, env=env, cwd=ROOT)
     assert proc.returncode == 0 and proc.stderr == "", proc.stdout + proc.stderr
-    assert len(proc.stdout.splitlines()) == 3 + len(doctor.DATA_FILES) + 2 + 1
+    assert len(proc.stdout.splitlines()) == 3 + len(doctor.DATA_FILES) + 3 + 1
     # A failing check: exit status 1, its line, no traceback; also as a plain script (no package import first).
     proc = subprocess.run([sys.executable, str(ROOT / "msr_tutorial" / "doctor.py")], capture_output=True, text=True,
                           timeout=120, env={**env, "RERUN_NOTEBOOK_ASSET": URL}, cwd=ROOT)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert f"FAIL rerun viewer assets: RERUN_NOTEBOOK_ASSET={URL}" in proc.stdout
-    assert proc.stdout.splitlines()[-1] == "1 of 12 checks failed: rerun viewer assets"
+    assert proc.stdout.splitlines()[-1] == "1 of 13 checks failed: rerun viewer assets"
 
 
 def test_report_exits_1_when_a_check_fails():
@@ -155,3 +155,40 @@ def test_widget_extensions_missing(tmp_path):
     check = doctor.check_widgets([tmp_path])
     assert not check.ok
     assert "JupyterLab extension @jupyter-widgets/jupyterlab-manager, anywidget not installed" in check.detail
+
+
+def _part_copy(tmp_path, records):
+    """A copy of doctor.REPRO_PART's config.json with `records` as its table, under tmp_path/data."""
+    from msr_tutorial import write_records
+
+    folder = tmp_path / "data" / doctor.REPRO_PART
+    folder.mkdir(parents=True)
+    shutil.copy(ROOT / "data" / doctor.REPRO_PART / "config.json", folder / "config.json")
+    write_records(folder / "records.csv.gz", records)
+    return folder
+
+
+def test_reproducibility_says_whether_this_machine_gives_the_committed_digits(tmp_path):
+    import dataclasses
+
+    from msr_tutorial import Config, kernels, train
+
+    saved = json.loads((ROOT / "data" / doctor.REPRO_PART / "config.json").read_text())["config"]
+    config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+    here = train(dataclasses.replace(config, episodes=doctor.REPRO_EPISODES, eval_every=0,
+                                      checkpoint_every=0), progress=False)
+    _part_copy(tmp_path, here)
+    check = doctor.check_reproducibility(tmp_path)
+    assert check.ok and kernels.describe(kernels.in_force()) in check.detail
+    assert "are the committed ones bit for bit" in check.detail, check.detail
+    other = here.assign(td_loss=here["td_loss"] * (1 + 1e-6))  # what another CPU's kernels give
+    shutil.rmtree(tmp_path / "data")
+    _part_copy(tmp_path, other)
+    check = doctor.check_reproducibility(tmp_path)
+    assert check.ok and "differ in td_loss" in check.detail and "the statistics and verdicts do not" in check.detail
+
+
+def test_reproducibility_with_an_unknown_kernel_setting_fails(monkeypatch):
+    monkeypatch.setenv("MSR_KERNELS", "turbo")
+    check = doctor.check_reproducibility()
+    assert not check.ok and "MSR_KERNELS='turbo' is not a kernel setting" in check.detail
