@@ -19,8 +19,8 @@ runs of tests/test_reference.py:
   changes `td_loss`. The AVX2 kernels are the same code on every CPU that has AVX2.
 
 `SETTINGS["compatible"]` pins both: the tables are then the same on every x86-64 CPU with AVX2,
-at a cost in speed (bench/throughput.py --kernels: about half the agent-steps/s at 60 agents), so
-it is not the default. Choose it with the environment variable `MSR_KERNELS=compatible`, which
+at a cost in speed (`bench/throughput.py --kernels native,compatible` on a 2-core AMD EPYC: 0.65×
+the agent-steps/s at 60 UAV agents, 0.70–0.96× elsewhere), so it is not the default. Choose it with the environment variable `MSR_KERNELS=compatible`, which
 must be set before torch runs its first operation: `import msr_tutorial` applies it (the CLI, the
 notebooks' kernel and pytest import it first); `in_force()` says what a run really used, and every
 run's config.json records it (`kernels`).
@@ -42,9 +42,9 @@ SETTINGS = {
 (fastest); `compatible` makes the tables the same on every x86-64 CPU with AVX2."""
 
 _MKL_BRANCHES = {0: "OFF", 1: "OFF", 2: "AUTO", 3: "COMPATIBLE", 4: "SSE2", 6: "SSSE3", 8: "SSE4_2", 9: "AVX",
-                 10: "AVX2", 12: "AVX512", 14: "AVX512_E1", 15: "AVX512_E2", 16: "AVX512_E3", 17: "AVX512_E4",
-                 18: "AVX2_E1", 19: "AVX512_E5"}
-"""oneMKL's `mkl_cbwr_get` codes (mkl_cbwr.h) as the names MKL_CBWR takes."""
+                 10: "AVX2", 12: "AVX512", 14: "AVX512_E1"}
+"""oneMKL's `mkl_cbwr_get` codes (mkl_cbwr.h) as the names MKL_CBWR takes (another code is shown as
+its number). On a non-Intel CPU an ISA branch reads back as AUTO (2): MKL honours it on Intel only."""
 
 
 def setting_name() -> str:
