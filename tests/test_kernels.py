@@ -77,10 +77,16 @@ def test_which_kernels_give_the_same_tables():
     assert kernels.same_results(None, None) and not kernels.same_results(None, a)
 
 
-def _chunk(root, seeds, **env):
-    done = _cli("study", "maze", "--parts", "eta_sweep", "--seeds", seeds, "--episodes", "3", "--eval-episodes", "1",
-                "--no-progress", "--out", str(root), **env)
-    assert done.returncode == 0, done.stderr[-2000:]
+def _chunks(*runs):
+    """Make chunks of the maze study's part side by side: each run is (root, seeds, env)."""
+    args = [sys.executable, "-m", "msr_tutorial", "study", "maze", "--parts", "eta_sweep", "--episodes", "3",
+            "--eval-episodes", "1", "--no-progress"]
+    started = [subprocess.Popen([*args, "--seeds", seeds, "--out", str(root)], env={**os.environ, **env},
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+               for root, seeds, env in runs]
+    for run in started:
+        _, err = run.communicate(timeout=300)
+        assert run.returncode == 0, err[-2000:]
 
 
 def _merge(tmp_path, out, *roots, **env):
@@ -92,17 +98,15 @@ def _merge(tmp_path, out, *roots, **env):
 def test_chunks_made_with_other_kernels_are_not_merged(tmp_path):
     """A chunk made with ATen's default kernels beside one made with this CPU's: one line, nothing
     merged. Both made under the compatible setting: merged, the part run whole under it."""
-    _chunk(tmp_path / "a", "0")
-    _chunk(tmp_path / "b", "1", ATEN_CPU_CAPABILITY="default")
+    compatible = {"MSR_KERNELS": "compatible"}
+    _chunks((tmp_path / "a", "0", {}), (tmp_path / "b", "1", {"ATEN_CPU_CAPABILITY": "default"}))
     done = _merge(tmp_path, tmp_path / "merged", tmp_path / "a", tmp_path / "b")
     assert done.returncode == 2 and "was computed with other kernels" in done.stderr, done.stderr[-2000:]
     assert "MSR_KERNELS=compatible" in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "merged" / "eta_sweep" / "config.json").exists()
 
-    compatible = {"MSR_KERNELS": "compatible"}
-    _chunk(tmp_path / "ca", "0", **compatible)
-    _chunk(tmp_path / "cb", "1", **compatible)
-    _chunk(tmp_path / "whole", "0-1", **compatible)
+    _chunks((tmp_path / "ca", "0", compatible), (tmp_path / "cb", "1", compatible),
+            (tmp_path / "whole", "0-1", compatible))
     done = _merge(tmp_path, tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb", **compatible)
     assert done.returncode == 0, done.stderr[-2000:]
     merged, whole = tmp_path / "cmerged" / "eta_sweep", tmp_path / "whole" / "eta_sweep"

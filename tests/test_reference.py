@@ -126,29 +126,6 @@ def write_tables(out: Path) -> dict:
     return made_with
 
 
-@pytest.fixture(scope="module")
-def compatible_run(tmp_path_factory):
-    """The cases trained in a subprocess under the compatible kernels: (folder, its kernels)."""
-    out = tmp_path_factory.mktemp("compatible")
-    env = {**os.environ, kernels.ENV_VAR: "compatible"}
-    done = subprocess.run([sys.executable, __file__, "--out", str(out)], env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert done.returncode == 0, done.stderr[-3000:]
-    return out, json.loads((out / "KERNELS.json").read_text())
-
-
-@pytest.mark.parametrize("name", list(CASES))
-def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run):
-    """Bit for bit where the tables' kernels are in force, else within rounding."""
-    out, made_with = compatible_run
-    stored = json.loads((COMPATIBLE / "KERNELS.json").read_text())
-    table, expected = read_records(out / f"{name}.csv.gz"), read_records(COMPATIBLE / f"{name}.csv.gz")
-    if kernels.same_results(made_with, stored):
-        assert_same_table(table, expected)
-    else:
-        assert_within_rounding(table, expected)
-
-
 @pytest.mark.parametrize("name", list(CASES))
 def test_today_s_trainer_is_within_rounding_of_the_earlier_tables(name):
     assert_within_rounding(native_table(name), read_records(DATA / f"{name}.csv.gz"))
@@ -176,6 +153,41 @@ def test_the_exact_comparison_catches_a_one_ulp_change_of_the_update():
     one_ulp_up = float(np.nextafter(np.float32(lr), np.float32(1)))  # the learning rate, one float32 ulp up
     with pytest.raises(AssertionError, match="td_loss"):
         assert_same_table(native_table("reference_fused_dqn", lr=one_ulp_up), native_table("reference_fused_dqn"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compatible_subprocess(tmp_path_factory):
+    """The cases trained in a subprocess under the compatible kernels, started with this module's
+    first test so that it runs on the other core while the tests below train in this process."""
+    out = tmp_path_factory.mktemp("compatible")
+    env = {**os.environ, kernels.ENV_VAR: "compatible"}
+    with open(out / "stderr.txt", "w") as err:
+        run = subprocess.Popen([sys.executable, __file__, "--out", str(out)], env=env, stdout=subprocess.DEVNULL,
+                               stderr=err)
+    yield run, out
+    if run.poll() is None:
+        run.kill()
+        run.wait()
+
+
+@pytest.fixture(scope="module")
+def compatible_run(compatible_subprocess):
+    """(folder of the subprocess's tables, the kernels it computed with), once it has finished."""
+    run, out = compatible_subprocess
+    assert run.wait(timeout=900) == 0, (out / "stderr.txt").read_text()[-3000:]
+    return out, json.loads((out / "KERNELS.json").read_text())
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run):
+    """Bit for bit where the tables' kernels are in force, else within rounding."""
+    out, made_with = compatible_run
+    stored = json.loads((COMPATIBLE / "KERNELS.json").read_text())
+    table, expected = read_records(out / f"{name}.csv.gz"), read_records(COMPATIBLE / f"{name}.csv.gz")
+    if kernels.same_results(made_with, stored):
+        assert_same_table(table, expected)
+    else:
+        assert_within_rounding(table, expected)
 
 
 if __name__ == "__main__":
