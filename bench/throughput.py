@@ -121,7 +121,9 @@ def compare_kernels(names: list[str], quick: bool, threads: int, rounds: int = 2
     for _ in range(rounds):
         for name in names:
             args = [sys.executable, __file__, "--no-peer", "--threads", str(threads)] + ["--quick"] * quick
-            done = subprocess.run(args, env={**os.environ, ENV_VAR: name}, capture_output=True, text=True, check=True)
+            done = subprocess.run(args, env={**os.environ, ENV_VAR: name}, capture_output=True, text=True)
+            if done.returncode:
+                sys.exit(f"--kernels: the run with {ENV_VAR}={name} failed: {done.stderr.strip().splitlines()[-1:]}")
             run = json.loads(done.stdout.strip().splitlines()[-1])
             print(f"  measured {name} ({describe(run['kernels'])})", file=sys.stderr, flush=True)
             for r in run["results"]:

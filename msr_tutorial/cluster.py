@@ -94,7 +94,7 @@ def _init_ray(ray, address, runtime_env) -> None:
             raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
                              f"--address out for a local one") from None
         except Exception as e:
-            if "timed out during startup" not in str(e):
+            if address is not None or "timed out during startup" not in str(e):
                 raise
             ray.shutdown()
             if attempt == STARTUP_TRIES:

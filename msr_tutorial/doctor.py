@@ -408,8 +408,8 @@ def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: i
     if not differ:
         return Check(what, True, detail + "are the committed ones bit for bit: reruns give the committed digits")
     return Check(what, True, detail + f"differ in {', '.join(differ)}: data/ was made on a CPU whose kernels "
-                 f"round differently, so a rerun's digits differ here; the statistics and verdicts do not "
-                 f"(README, 'Reproducibility')")
+                 f"round differently, so a rerun's digits differ here (in a study part rerun so, the paired "
+                 f"verdicts held: README, 'Reproducibility')")
 
 
 def checks(root: Path = ROOT, kernel: str = KERNEL) -> list[Check]:

@@ -19,8 +19,12 @@ runs of tests/test_reference.py:
   changes `td_loss`. The AVX2 kernels are the same code on every CPU that has AVX2.
 
 `SETTINGS["compatible"]` pins both: the tables are then the same on every x86-64 CPU with AVX2,
-at a cost in speed (`bench/throughput.py --kernels native,compatible` on a 2-core AMD EPYC: 0.65×
-the agent-steps/s at 60 UAV agents, 0.70–0.96× elsewhere), so it is not the default. Choose it with the environment variable `MSR_KERNELS=compatible`, which
+by Intel's documentation of the COMPATIBLE branch (checked on one CPU, an AMD EPYC with AVX-512,
+natively and with ATen's AVX-512 kernels forced), at a cost in speed (`bench/throughput.py
+--kernels native,compatible` there: 0.65× the agent-steps/s at 60 UAV agents, 0.70–0.96×
+elsewhere), so it is not the default. numpy (the envs, MSR's arctan) picks its code by the CPU
+too and is not pinned: tables made natively on an AVX2-only EPYC were reproduced byte for byte on
+the AVX-512 one, MSR runs included. Choose it with the environment variable `MSR_KERNELS=compatible`, which
 must be set before torch runs its first operation: `import msr_tutorial` applies it (the CLI, the
 notebooks' kernel and pytest import it first); `in_force()` says what a run really used, and every
 run's config.json records it (`kernels`).
@@ -56,21 +60,41 @@ def setting_name() -> str:
     return name
 
 
+APPLIED = "_MSR_KERNELS_APPLIED"
+"""Where `apply` notes the variables it set (so that a child process asking for native kernels
+does not inherit the compatible ones from its parent)."""
+
+X86_64 = ("x86_64", "AMD64")
+"""`platform.machine()` of an x86-64 CPU (Linux and macOS; Windows)."""
+
+
 def apply() -> None:
-    """Put the asked-for setting's variables into the environment (those the user set stay as
-    they are), before torch chooses its kernels. Called by `import msr_tutorial`; an unknown
-    setting is left for `in_force` to report (a clear error when a run starts)."""
+    """Put the asked-for setting's variables into the environment, before torch chooses its
+    kernels (those the user set stay as they are); with `native`, remove the ones an earlier
+    `apply` set in a parent process. Called by `import msr_tutorial`; the compatible kernels exist
+    on x86-64 only; an unknown setting is left for `in_force` to report (a clear error when a run
+    starts)."""
     try:
         name = setting_name()
     except ValueError:
         return
-    for key, value in SETTINGS[name].items():
-        os.environ.setdefault(key, value)
+    if name == "native":
+        for key in filter(None, os.environ.pop(APPLIED, "").split(",")):
+            if os.environ.get(key) == SETTINGS["compatible"].get(key):
+                del os.environ[key]
+        return
+    if platform.machine() not in X86_64:
+        return
+    applied = [key for key in SETTINGS[name] if key not in os.environ]
+    for key in applied:
+        os.environ[key] = SETTINGS[name][key]
+    if applied:
+        os.environ[APPLIED] = ",".join(applied)
 
 
 def _mkl_branch() -> str | None:
     """The branch oneMKL computes with (`mkl_cbwr_get`), read from torch's own library; None
-    where torch has no MKL (arm64, some builds)."""
+    where it cannot be read (no MKL, or a build that does not export it)."""
     import ctypes
 
     import torch
@@ -82,11 +106,16 @@ def _mkl_branch() -> str | None:
     else:
         return None
     try:
-        get = ctypes.CDLL(path).mkl_serv_cbwr_get
-    except (OSError, AttributeError):
+        library = ctypes.CDLL(path)
+    except OSError:
+        return None
+    get = next((getattr(library, n) for n in ("mkl_serv_cbwr_get", "mkl_cbwr_get") if hasattr(library, n)), None)
+    if get is None:
         return None
     get.restype, get.argtypes = ctypes.c_int, [ctypes.c_int]
     code = get(-1)  # MKL_CBWR_ALL: the branch and the STRICT flag
+    if code < 0:
+        return None
     branch = _MKL_BRANCHES.get(code & 0xFFFF, str(code & 0xFFFF))
     return branch + (",STRICT" if code & 0x10000 else "")
 
@@ -106,12 +135,13 @@ def cpu_model() -> str:
 def in_force() -> dict:
     """The kernels this process computes with: the setting, ATen's CPU capability, the BLAS
     and MKL's branch, torch's version and the CPU (recorded in every run's config.json)."""
+    import numpy
     import torch
 
     blas = "mkl" if torch.backends.mkl.is_available() else "other"
     return {"setting": _effective_setting(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "blas": blas, "mkl_branch": _mkl_branch() if blas == "mkl" else None, "torch": torch.__version__,
-            "machine": platform.machine(), "cpu": cpu_model()}
+            "numpy": numpy.__version__, "machine": platform.machine(), "cpu": cpu_model()}
 
 
 def _effective_setting() -> str:
@@ -133,10 +163,18 @@ def same_results(a: dict | None, b: dict | None) -> bool:
     before the record) count as the same as each other only."""
     if a is None or b is None:
         return a is b
-    keys = ("setting", "cpu_capability", "blas", "mkl_branch", "torch", "machine")
+    a, b = _comparable(a), _comparable(b)
+    keys = ("setting", "cpu_capability", "blas", "mkl_branch", "torch", "numpy", "machine")
     if a.get("setting") == b.get("setting") == "compatible":
         return all(a.get(k) == b.get(k) for k in keys)
     return all(a.get(k) == b.get(k) for k in (*keys, "cpu"))
+
+
+def _comparable(k: dict) -> dict:
+    """A kernels record with torch's version without its build tag (2.13.0+cpu and a CUDA build's
+    2.13.0 have the same CPU kernels) and x86-64 under one name (Windows says AMD64)."""
+    machine = "x86_64" if k.get("machine") in X86_64 else k.get("machine")
+    return {**k, "torch": str(k.get("torch")).split("+")[0], "machine": machine}
 
 
 def describe(k: dict) -> str:

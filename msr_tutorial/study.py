@@ -250,6 +250,10 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
         check_digests(c, saved)
         for k in saved.get("kernels") or [None]:
             if kernels and not same_results(kernels[0], k):
+                if len(kernels) == 1 and c == chunks[0]:
+                    raise ValueError(f"{c} was resumed on other kernels than it started with, so it is not the "
+                                     f"chunk run in one sitting; rerun it on one kind of CPU, or with "
+                                     f"MSR_KERNELS=compatible (README, 'Reproducibility')")
                 raise ValueError(f"{c} was computed with other kernels than {chunks[0]} "
                                  f"({describe(k) if k else 'not recorded'}; the first: "
                                  f"{describe(kernels[0]) if kernels[0] else 'not recorded'}), so the merged part "

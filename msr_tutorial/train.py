@@ -24,7 +24,7 @@ import torch
 from .config import Config
 from .dqn import DQN, linear_epsilon
 from .envs import make_env, success_of
-from .kernels import in_force
+from .kernels import describe, in_force, same_results
 from .msr import MSRTransform
 from .records import atomic_write_bytes, frame, remove_temporaries, write_records
 from .replay import ReplayBuffer
@@ -269,6 +269,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models
     from .evaluate import write_evals
 
+    now = in_force()  # the kernels this run computes with (a clear error for an unknown MSR_KERNELS)
     if out_dir is not None and not str(out_dir).strip():
         raise ValueError("out_dir must name a folder, got an empty path (use '.' for the current folder)")
     if model_dir is not None:
@@ -284,7 +285,7 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     out = Path(out_dir)
     check_writable(out)
     ckpt, records_path, config_path = out / "checkpoint.pt", out / records_file, out / "config.json"
-    meta = {"config": dataclasses.asdict(config), "command": command, "kernels": [in_force()]}
+    meta = {"config": dataclasses.asdict(config), "command": command, "kernels": [now]}
     remove_temporaries(out, [ckpt.name, records_path.name, config_path.name, "evals.csv.gz"])
     if model_dir is not None:
         remove_temporaries(model_dir, [f"{s['agent']}.pt" for s in config.agents()])
@@ -304,7 +305,14 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
             if model_dir is None or _models_saved(config, model_dir):
                 return table
             # the models of a completed run are missing (a full disk, or --save-model added): the
-            # run is deterministic, so it is retrained (from its checkpoint if one is left) to save them
+            # run is deterministic, so it is retrained (from its checkpoint if one is left) to save them,
+            # where the kernels are the run's own (elsewhere the retrained tables would differ)
+            made_with = (old.get("kernels") or [None])[-1]
+            if made_with is not None and not same_results(made_with, now):
+                raise ValueError(f"the models of the completed run in {out} are missing, and this machine's "
+                                 f"kernels ({describe(now)}) are not the run's ({describe(made_with)}): retrained "
+                                 f"here its tables would change; save the models where the run was made, or "
+                                 f"train afresh in another out_dir")
     trainer = load_checkpoint(ckpt, config) if resume and ckpt.exists() else Trainer(config)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": False}, indent=2).encode())
 
@@ -335,8 +343,6 @@ def resumed_kernels(saved, now: dict) -> list:
     """A run's `kernels` record after a resume: the kernels of every sitting that computed with
     others than the one before (one entry: the whole run computed with the same kernels). Runs
     made before the record start theirs with None (not known)."""
-    from .kernels import same_results
-
     kept = list(saved) if isinstance(saved, list) and saved else [None]
     return kept if same_results(kept[-1], now) else [*kept, now]
 

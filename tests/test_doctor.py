@@ -185,7 +185,7 @@ def test_reproducibility_says_whether_this_machine_gives_the_committed_digits(tm
     shutil.rmtree(tmp_path / "data")
     _part_copy(tmp_path, other)
     check = doctor.check_reproducibility(tmp_path)
-    assert check.ok and "differ in td_loss" in check.detail and "the statistics and verdicts do not" in check.detail
+    assert check.ok and "differ in td_loss" in check.detail and "the paired verdicts held" in check.detail
 
 
 def test_reproducibility_with_an_unknown_kernel_setting_fails(monkeypatch):

@@ -13,7 +13,8 @@ import pytest
 from msr_tutorial import Config, kernels, train
 from msr_tutorial.train import resumed_kernels
 
-X86_MKL = platform.machine() in ("x86_64", "AMD64") and kernels.in_force()["blas"] == "mkl"
+X86_MKL = platform.machine() in kernels.X86_64 and kernels.in_force()["mkl_branch"] is not None
+"""Where the compatible kernels exist and MKL's branch can be read back (Linux and macOS x86-64 builds)."""
 
 
 def _python(code: str, **env):
@@ -57,6 +58,25 @@ def test_a_run_records_the_kernels_it_computed_with(tmp_path):
     assert saved["kernels"] == [kernels.in_force()]
 
 
+def test_a_child_process_asking_for_native_kernels_does_not_inherit_the_compatible_ones():
+    code = "import msr_tutorial; print(msr_tutorial.kernels.in_force()['setting'])"
+    parent = ("import os, subprocess, sys, msr_tutorial; "
+              f"print(subprocess.run([sys.executable, '-c', {code!r}], capture_output=True, text=True, "
+              "env={**os.environ, 'MSR_KERNELS': 'native'}).stdout.strip())")
+    child = _python(parent, MSR_KERNELS="compatible").strip()
+    assert child == "native"
+
+
+def test_the_models_of_a_completed_run_are_not_remade_on_other_kernels(tmp_path):
+    config = Config(seeds=(0,), episodes=3, hidden=(8,))
+    train(config, out_dir=tmp_path, progress=False)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    saved["kernels"] = [{**saved["kernels"][0], "cpu": "another CPU"}]
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match="retrained here its tables would change"):
+        train(config, out_dir=tmp_path, resume=True, progress=False, model_dir=tmp_path / "models")
+
+
 def test_a_resume_with_other_kernels_is_recorded():
     here = kernels.in_force()
     other = {**here, "cpu": "another CPU"}
@@ -67,13 +87,15 @@ def test_a_resume_with_other_kernels_is_recorded():
 
 def test_which_kernels_give_the_same_tables():
     a = {"setting": "native", "cpu_capability": "AVX512", "blas": "mkl", "mkl_branch": "OFF", "torch": "2.13.0+cpu",
-         "machine": "x86_64", "cpu": "AMD EPYC"}
+         "numpy": "2.4.6", "machine": "x86_64", "cpu": "AMD EPYC"}
     assert kernels.same_results(a, dict(a))
     assert not kernels.same_results(a, {**a, "cpu": "Intel(R) Xeon(R) Platinum"})  # native: one CPU model only
     assert not kernels.same_results(a, {**a, "cpu_capability": "DEFAULT"})
     c = {**a, "setting": "compatible", "cpu_capability": "AVX2", "mkl_branch": "COMPATIBLE"}
     assert kernels.same_results(c, {**c, "cpu": "Intel(R) Xeon(R) Platinum"})  # compatible: any x86-64 CPU
     assert not kernels.same_results(c, {**c, "torch": "2.14.1+cpu"})
+    assert kernels.same_results(c, {**c, "torch": "2.13.0", "machine": "AMD64"})  # a CUDA build; Windows
+    assert not kernels.same_results(c, {**c, "numpy": "2.3.0"})
     assert kernels.same_results(None, None) and not kernels.same_results(None, a)
 
 
@@ -89,7 +111,7 @@ def _chunks(*runs):
         assert run.returncode == 0, err[-2000:]
 
 
-def _merge(tmp_path, out, *roots, **env):
+def _merge(out, *roots, **env):
     return _cli("study", "maze", "--parts", "eta_sweep", "--seeds", "0-1", "--episodes", "3", "--eval-episodes",
                 "1", "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots), **env)
 
@@ -100,14 +122,14 @@ def test_chunks_made_with_other_kernels_are_not_merged(tmp_path):
     merged. Both made under the compatible setting: merged, the part run whole under it."""
     compatible = {"MSR_KERNELS": "compatible"}
     _chunks((tmp_path / "a", "0", {}), (tmp_path / "b", "1", {"ATEN_CPU_CAPABILITY": "default"}))
-    done = _merge(tmp_path, tmp_path / "merged", tmp_path / "a", tmp_path / "b")
+    done = _merge(tmp_path / "merged", tmp_path / "a", tmp_path / "b")
     assert done.returncode == 2 and "was computed with other kernels" in done.stderr, done.stderr[-2000:]
     assert "MSR_KERNELS=compatible" in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "merged" / "eta_sweep" / "config.json").exists()
 
     _chunks((tmp_path / "ca", "0", compatible), (tmp_path / "cb", "1", compatible),
             (tmp_path / "whole", "0-1", compatible))
-    done = _merge(tmp_path, tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb", **compatible)
+    done = _merge(tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb", **compatible)
     assert done.returncode == 0, done.stderr[-2000:]
     merged, whole = tmp_path / "cmerged" / "eta_sweep", tmp_path / "whole" / "eta_sweep"
     for name in ("records.csv.gz", "greedy_eval.csv.gz"):

@@ -39,6 +39,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -187,6 +188,8 @@ def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run
     if kernels.same_results(made_with, stored):
         assert_same_table(table, expected)
     else:
+        warnings.warn(f"the compatible kernels are not in force here ({kernels.describe(made_with)}): "
+                      f"{name} compared by the tolerance rule, not bit for bit", stacklevel=1)
         assert_within_rounding(table, expected)
 
 
