@@ -113,9 +113,14 @@ def changed(a: np.ndarray, b: np.ndarray) -> float:
 def shown_text(cell, *needles: str) -> bool:
     """Whether the cell, scrolled into view, shows any of `needles`. JupyterLab draws a windowed cell's
     output a moment after it comes into view, and later on a loaded machine (over 20 s once, with
-    the outputs there in the end), so a caller polls this with a generous timeout."""
-    cell.scroll_into_view_if_needed()
-    text = cell.inner_text()
+    the outputs there in the end), so a caller polls this with a generous timeout. A look that
+    cannot scroll the cell into view within 5 s (the notebook still laying out the outputs of Run
+    All: seen once beside a loaded kernel) is a failed look, not an error."""
+    try:
+        cell.scroll_into_view_if_needed(timeout=5000)
+        text = cell.inner_text(timeout=5000)
+    except PlaywrightError:
+        return False
     return any(n in text for n in needles)
 
 
