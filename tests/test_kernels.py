@@ -10,22 +10,29 @@ import sys
 
 import pytest
 
-from msr_tutorial import Config, kernels, train
+from msr_tutorial import Config, cluster, kernels, train
 from msr_tutorial.train import resumed_kernels
 
 X86_MKL = platform.machine() in kernels.X86_64 and kernels.in_force()["mkl_branch"] is not None
 """Where the compatible kernels exist and MKL's branch can be read back (Linux and macOS x86-64 builds)."""
 
 
+def _env(**env) -> dict:
+    """This environment without the kernel variables (the tests set them; a capability forced on
+    the whole test run must not decide them), plus `env`."""
+    unset = (*cluster.KERNEL_VARS, kernels.APPLIED)
+    return {**{k: v for k, v in os.environ.items() if k not in unset}, **env}
+
+
 def _python(code: str, **env):
-    done = subprocess.run([sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-c", code], env=_env(**env), capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
 
 
 def _cli(*args, **env):
-    return subprocess.run([sys.executable, "-m", "msr_tutorial", *args], env={**os.environ, **env},
+    return subprocess.run([sys.executable, "-m", "msr_tutorial", *args], env=_env(**env),
                           capture_output=True, text=True, timeout=300)
 
 
@@ -103,7 +110,7 @@ def _chunks(*runs):
     """Make chunks of the maze study's part side by side: each run is (root, seeds, env)."""
     args = [sys.executable, "-m", "msr_tutorial", "study", "maze", "--parts", "eta_sweep", "--episodes", "3",
             "--eval-episodes", "1", "--no-progress"]
-    started = [subprocess.Popen([*args, "--seeds", seeds, "--out", str(root)], env={**os.environ, **env},
+    started = [subprocess.Popen([*args, "--seeds", seeds, "--out", str(root)], env=_env(**env),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                for root, seeds, env in runs]
     for run in started:
