@@ -92,12 +92,21 @@ class Check:
         return f"FAIL {self.what}: {self.detail}" + (f" — {self.fix}" if self.fix else "")
 
 
+def _shown(path) -> str:
+    """A path as an ok line shows it: relative to the repository where it lies inside it (a saved
+    notebook output then shows no one's home folder)."""
+    try:
+        return str(Path(path).absolute().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def check_python() -> Check:
     """Python is `PYTHON` (any patch release)."""
     version = ".".join(map(str, sys.version_info[:3]))
     wanted = ".".join(map(str, PYTHON))
     if tuple(sys.version_info[:2]) == PYTHON:
-        return Check("python", True, f"{version} ({sys.executable})")
+        return Check("python", True, f"{version} ({_shown(sys.executable)})")
     return Check("python", False, f"{version} ({sys.executable}), the pinned environment is Python {wanted}",
                  f"make the venv with Python {wanted}: make clean venv PYTHON=python{wanted}")
 
@@ -194,7 +203,7 @@ def check_kernel(name: str = KERNEL) -> Check:
     if not _same_python(python, sys.executable):
         return Check(what, False, f"registered in {spec.resource_dir}, but it runs {python}, not this Python "
                                   f"({sys.executable}): the notebooks would run in another environment", fix)
-    return Check(what, True, f"registered in {spec.resource_dir}, runs this Python")
+    return Check(what, True, f"registered in {_shown(spec.resource_dir)}, runs this Python")
 
 
 def _notebooks(root: Path) -> dict[str, str]:
@@ -390,12 +399,11 @@ def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: i
     except ValueError as e:
         return Check(what, False, str(e).split(" (README")[0], f"unset {kernels.ENV_VAR} or set it to one of "
                      f"{', '.join(kernels.SETTINGS)}")
+    from msr_tutorial.train import read_run_config
+
     folder = root / "data" / part
     try:
-        saved = json.loads((folder / "config.json").read_text())
-        fields = {f.name for f in dataclasses.fields(Config)}
-        config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved["config"].items()
-                           if k in fields})
+        config = Config(**read_run_config(folder / "config.json")["config"])
         committed = read_records(folder / "records.csv.gz")
     except (OSError, ValueError, KeyError, TypeError) as e:
         return Check(what, False, f"data/{part} cannot be read ({e})", "see the data/ lines above")

@@ -134,26 +134,19 @@ def cpu_model() -> str:
 
 def in_force() -> dict:
     """The kernels this process computes with: the setting, ATen's CPU capability, the BLAS
-    and MKL's branch, torch's version and the CPU (recorded in every run's config.json)."""
+    and MKL's branch, torch's and numpy's versions and the CPU (recorded in every run's config.json).
+    The setting reads `compatible (not in force)` where its kernels are not the ones in use (torch
+    ran before the variables were set, one was set to something else by hand, or not x86-64)."""
     import numpy
     import torch
 
+    name, capability = setting_name(), torch.backends.cpu.get_cpu_capability()
     blas = "mkl" if torch.backends.mkl.is_available() else "other"
-    return {"setting": _effective_setting(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "blas": blas, "mkl_branch": _mkl_branch() if blas == "mkl" else None, "torch": torch.__version__,
-            "numpy": numpy.__version__, "machine": platform.machine(), "cpu": cpu_model()}
-
-
-def _effective_setting() -> str:
-    """`compatible` only where its kernels are really in force (torch may have run before the
-    variables were set, or a variable was set to something else by hand)."""
-    import torch
-
-    name = setting_name()
-    if name == "compatible" and not (torch.backends.cpu.get_cpu_capability() == "AVX2"
-                                     and (_mkl_branch() or "").split(",")[0] == "COMPATIBLE"):
-        return "compatible (not in force)"
-    return name
+    branch = _mkl_branch() if blas == "mkl" else None
+    if name == "compatible" and not (capability == "AVX2" and (branch or "").split(",")[0] == "COMPATIBLE"):
+        name = "compatible (not in force)"
+    return {"setting": name, "cpu_capability": capability, "blas": blas, "mkl_branch": branch,
+            "torch": torch.__version__, "numpy": numpy.__version__, "machine": platform.machine(), "cpu": cpu_model()}
 
 
 def same_results(a: dict | None, b: dict | None) -> bool:

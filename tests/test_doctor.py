@@ -173,8 +173,7 @@ def test_reproducibility_says_whether_this_machine_gives_the_committed_digits(tm
 
     from msr_tutorial import Config, kernels, train
 
-    saved = json.loads((ROOT / "data" / doctor.REPRO_PART / "config.json").read_text())["config"]
-    config = Config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+    config = Config(**json.loads((ROOT / "data" / doctor.REPRO_PART / "config.json").read_text())["config"])
     here = train(dataclasses.replace(config, episodes=doctor.REPRO_EPISODES, eval_every=0,
                                       checkpoint_every=0), progress=False)
     _part_copy(tmp_path, here)
