@@ -9,7 +9,7 @@ KERNEL := msr-tutorial
 WHEELHOUSE ?=
 OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
 
-.PHONY: lab test doctor exercises strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study venv \
+.PHONY: lab test doctor exercises strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
 venv: $(STAMP)
@@ -45,9 +45,18 @@ strip-notebooks: $(STAMP)
 exercises: $(STAMP)
 	$(PY) -m msr_tutorial.exercises $(wildcard notebooks/[0-9]*.ipynb)
 
-# data/: every file there is made by one of these commands (see README, "How data/ was made").
+# data/: every file there is made by one of these commands (see README, "How data/ was made"); each then
+# writes the SHA-256 of what it made into data/MANIFEST.sha256 (doctor and the notebooks check the files
+# against it; `cd data && sha256sum -c MANIFEST.sha256` too).
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
 	data/maze_eta_sweep/records.csv uav-calibration uav-study lunar-study
+
+MANIFEST := $(PY) -m msr_tutorial.manifest
+
+# Every file's entry written anew from the files as they are (after remaking data/ by other commands than
+# these targets; it would list a damaged file as it is: restore those first, `git checkout -- data/...`).
+manifest: $(STAMP)
+	$(MANIFEST) data
 
 # UAV (§4): the plain-DQN calibration runs the two ε schedules were frozen from (a few minutes each):
 # short = the uav preset (ε over 30000 steps), and the long candidates (60000, 90000; study.UAV_SCHEDULES)
@@ -59,11 +68,13 @@ data/uav_calibration/short/records.csv.gz: | $(STAMP)
 	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 1500 --eval-every 2500 \
 		--eval-episodes 50 --no-progress --checkpoint-every 0 --out data/uav_calibration/short
 	gzip -n data/uav_calibration/short/records.csv
+	$(MANIFEST) data/uav_calibration/short
 data/uav_calibration/long_%/records.csv.gz: | $(STAMP)
 	rm -rf data/uav_calibration/long_$*
 	$(PY) -m msr_tutorial train --env uav --algo dqn --seeds 0-9 --episodes 5000 --eps-decay-steps $* \
 		--eval-every 2500 --eval-episodes 50 --no-progress --checkpoint-every 20000 --out data/uav_calibration/long_$*
 	gzip -n data/uav_calibration/long_$*/records.csv
+	$(MANIFEST) data/uav_calibration/long_$*
 
 # ... and Table 1 under each schedule: DQN, Double, Dueling, each ± MSR (η = 2), 10 seeds, 5000
 # episodes, greedy evaluation every 2500 steps, plus the ablation parts <algo>_terminal (resumable;
@@ -71,6 +82,7 @@ data/uav_calibration/long_%/records.csv.gz: | $(STAMP)
 uav-study: | $(STAMP)
 	$(PY) -m msr_tutorial study uav --schedule short --out data/uav_study --no-progress
 	$(PY) -m msr_tutorial study uav --schedule long --out data/uav_study --no-progress
+	$(MANIFEST) data/uav_study
 
 # LunarLander (§3.3, Fig. 8-9), at the paper's length: 5000 episodes; part dqn = no MSR, η = 5 and η = 1 on
 # seeds 0-9, part eta_sweep = η = 2 and 10 on seeds 0-4; a checkpoint every 250000 steps (an interrupted part
@@ -78,18 +90,21 @@ uav-study: | $(STAMP)
 # Hours per part on a 2-core machine (README, "How data/ was made").
 lunar-study: | $(STAMP)
 	$(PY) -m msr_tutorial study lunar --out data/lunar_study --no-progress
+	$(MANIFEST) data/lunar_study
 
 # Fig. 3 and Fig. 6: DQN on the maze without MSR and with η = 0.5, 1, 2, 4, 8; 10 seeds; one batch.
 data/maze_eta_sweep/records.csv: | $(STAMP)
 	rm -rf data/maze_eta_sweep
 	$(PY) -m msr_tutorial train --env maze --algo dqn --msr --eta 0.5,1,2,4,8 --baseline --seeds 0-9 \
 		--episodes 600 --no-progress --out data/maze_eta_sweep
+	$(MANIFEST) data/maze_eta_sweep
 
 data/recordings/maze_dqn_msr.rrd: | $(STAMP)
 	mkdir -p data/recordings data/models data/runs
 	rm -rf data/runs/maze_dqn_msr
 	$(PY) -m msr_tutorial train --env maze --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 500 \
 		--record $@ --record-every 100 --save-model data/models/maze_dqn_msr --out data/runs/maze_dqn_msr
+	$(MANIFEST) $@ data/models/maze_dqn_msr data/runs/maze_dqn_msr
 
 # Greedy rollouts of DQN and DQN + MSR (η = 2), seed 0, every 400 of 2000 UAV episodes (uav preset).
 data/recordings/uav_dqn_msr.rrd: | $(STAMP)
@@ -97,6 +112,7 @@ data/recordings/uav_dqn_msr.rrd: | $(STAMP)
 	rm -rf data/runs/uav_dqn_msr data/models/uav_dqn_msr
 	$(PY) -m msr_tutorial train --env uav --algo dqn --msr --eta 2 --baseline --seeds 0 --episodes 2000 \
 		--record $@ --record-every 400 --save-model data/models/uav_dqn_msr --out data/runs/uav_dqn_msr --no-progress
+	$(MANIFEST) $@ data/models/uav_dqn_msr data/runs/uav_dqn_msr
 
 # The same for LunarLander (η = 5; lunar preset), every 1000 of 5000 episodes; frames as JPEG. Seed 3:
 # picked after a first 1000-episode study, for a replay that shows a landing; its agents are the
@@ -107,6 +123,7 @@ data/recordings/lunar_dqn_msr.rrd: | $(STAMP)
 	$(PY) -m msr_tutorial train --env lunar --algo dqn --msr --eta 5 --baseline --seeds 3 --episodes 5000 \
 		--record $@ --record-every 1000 --save-model data/models/lunar_dqn_msr --out data/runs/lunar_dqn_msr \
 		--no-progress
+	$(MANIFEST) $@ data/models/lunar_dqn_msr data/runs/lunar_dqn_msr
 
 # Throughput against Stable-Baselines3 (installs the peer into the venv); BENCH_ARGS=--quick for a short run.
 bench: $(STAMP)

@@ -28,9 +28,10 @@ DATA = Path(__file__).resolve().parent.parent / "data"
 
 
 def data_path(*parts: str) -> Path:
-    """A file under the repository's data/ folder; a clear error if it has not been made."""
-    path = DATA.joinpath(*parts)
-    if not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: make it with the command listed in the README, "
-                                f"'How data/ was made' (e.g. `make data`)")
-    return path
+    """A file or folder under the repository's data/ folder, checked against data/MANIFEST.sha256
+    (`manifest.check`; for a folder, every file listed under it): the notebooks open data/ through
+    it, so a missing or changed file stops the first cell that reads it, with one line naming the
+    file and the command that restores or remakes it (not a traceback, nor errors in later cells)."""
+    from . import manifest
+
+    return manifest.check(DATA.joinpath(*parts), DATA)

@@ -129,11 +129,19 @@ def timeout_rate_by_group(table: pd.DataFrame, max_steps: int, start: int = 4000
 
 
 def read_part(folder: str | os.PathLike) -> dict:
-    """A study part's tables: {"records", "evals" (None if absent), "greedy_eval" (None if absent)}."""
+    """A study part's tables: {"records", "evals" (None if absent), "greedy_eval" (None if absent)}.
+
+    A part in data/ is first checked against data/MANIFEST.sha256 (`manifest.check`: every file
+    listed under it there and unchanged), since a table with one number edited reads back whole; a
+    missing or changed file is one line naming it and the command that restores or remakes it. A
+    part elsewhere (a study of one's own), or one the manifest does not list, is read as it is."""
     from .evaluate import read_eval, read_evals
+    from .manifest import check
     from .records import read_records
 
-    folder = Path(folder)
+    folder = check(Path(folder))  # every file listed under it: there, and unchanged
+    if not (folder / "records.csv.gz").is_file():
+        check(folder / "records.csv.gz")  # in data/ (listed or not): one line naming it and its make target
     out = {"records": read_records(folder / "records.csv.gz")}
     for name, reader in (("evals", read_evals), ("greedy_eval", read_eval)):
         path = folder / f"{name}.csv.gz"

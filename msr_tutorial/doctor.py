@@ -10,7 +10,9 @@ report; report()`. The checks:
 - the Jupyter kernel `msr-tutorial` is registered and runs this Python;
 - the files under data/ that the notebooks read are there and read back whole (recordings with the
   .rrd footer, models through `load_model`, tables complete and with their columns, run configs):
-  a git-lfs pointer, an empty or a truncated file fails with its name;
+  a git-lfs pointer, an empty or a truncated file fails with its name; and every file is the one
+  data/MANIFEST.sha256 lists (a whole file with one number edited reads back fine, its SHA-256 does
+  not): a changed file, a file the manifest lacks and an entry whose file is missing fail;
 - rerun's notebook viewer has its assets (widget.js, the viewer's wasm) on this machine, and
   RERUN_NOTEBOOK_ASSET does not send the browser to the internet for them;
 - ipywidgets' and anywidget's JupyterLab extensions (the widgets' front end) are installed;
@@ -278,40 +280,92 @@ def _readers() -> dict:
             "tables": {"records": COLUMNS, "evals": EVALS_COLUMNS, "greedy_eval": EVAL_COLUMNS}}
 
 
+def _manifest(root: Path):
+    """(the entries of `root`/data/MANIFEST.sha256, or None, and the problem that makes it None)."""
+    from msr_tutorial import manifest
+
+    path = root / "data" / manifest.NAME
+    if not path.is_file():
+        return None, f"{path} is missing: the files cannot be checked against their SHA-256"
+    try:
+        return manifest.read(path), ""
+    except (OSError, ValueError) as e:
+        return None, str(e).split(": restore")[0]
+
+
 def check_data(root: Path = ROOT) -> list[Check]:
-    """One line per folder of `DATA_FILES`: its named files are there, and every file in it reads
-    back whole (files whose name begins with a dot, temporary ones, are left out)."""
+    """One line per folder of `DATA_FILES`: its named files are there, every file in it reads back
+    whole and is the one data/MANIFEST.sha256 lists, and every file listed there under it is there
+    (files whose name begins with a dot, temporary ones, are left out)."""
     notebooks = _notebooks(root)
     try:
         readers = _readers()
+        from msr_tutorial import manifest
     except Exception as e:  # a package of environment.txt is missing (see packages)
         return [Check("data", False, f"cannot be checked: msr_tutorial does not import ({e})",
                       "install environment.txt (see packages)")]
+    data = root / "data"
+    entries, unreadable = _manifest(root)
     out = []
     for folder, named in DATA_FILES.items():
-        base = root / "data" / folder
+        base = data / folder
         used = [nb for nb, code in notebooks.items() if f'data_path("{folder}"' in code or f"data/{folder}" in code]
         what = f"data/{folder}" + (f" (notebook{'s' * (len(used) > 1)} {', '.join(used)})" if used else "")
-        files = sorted(p for p in base.rglob("*") if p.is_file() and not any(
-            part.startswith(".") for part in p.relative_to(base).parts)) if base.is_dir() else []
-        problems = [(base / n, f"{base / n} is missing") for n in named if not (base / n).is_file()]
+        files = sorted((p for p in base.rglob("*") if p.is_file() and not any(
+            part.startswith(".") for part in p.relative_to(base).parts)) if base.is_dir() else [],
+            key=lambda p: (p.parent.parts, p.name == "config.json", p.name))  # a table's own fault before
+        # the config's digest of it: the more telling line comes first
+        # (path, message, kind): kind says the way forward (`_data_fix`)
+        problems = [] if entries is not None else [(data / manifest.NAME, unreadable, "manifest")]
+        listed = [] if entries is None else [data / r for r in entries if r.startswith(f"{folder}/")]
+        for path in sorted({base / n for n in named} | set(listed)):
+            if not path.is_file():
+                where = f" (listed in {data / manifest.NAME})" if path in listed else ""
+                problems.append((path, f"{path} is missing{where}", "changed"))
         for path in files:
             try:
                 _check_file(path, readers)
             except Exception as e:  # our readers' one-line errors (and anything else a damaged file raises)
-                problems.append((path, str(e).split("; ")[0] if isinstance(e, (ValueError, OSError, _Unreadable))
-                                 else f"{path} cannot be read ({type(e).__name__}: {e})"))
+                message = (str(e).split("; ")[0] if isinstance(e, (ValueError, OSError, _Unreadable))
+                           else f"{path} cannot be read ({type(e).__name__}: {e})")
+                problems.append((path, message, "lfs" if "git-lfs pointer" in message else "changed"))
+                continue
+            rel = path.relative_to(data).as_posix()
+            if entries is None:
+                continue
+            if rel not in entries:
+                problems.append((path, f"{path} is not in {data / manifest.NAME}", "unlisted"))
+            elif manifest.digest(path) != entries[rel]:
+                problems.append((path, f"{path} is not the file {data / manifest.NAME} lists (its SHA-256 differs: "
+                                       f"edited or damaged since it was made)", "changed"))
         if not problems:
-            out.append(Check(what, True, f"{len(files)} files, all readable"))
+            out.append(Check(what, True, f"{len(files)} files, all readable and as in {manifest.NAME}"))
             continue
         detail = problems[0][1].replace(f"{root}{os.sep}", "")
         if len(problems) > 1:
-            more = [str(p.relative_to(base)) for p, _ in problems[1:4]] + ["..."] * (len(problems) > 4)
+            more = [str(p.relative_to(base)) if base in p.parents else str(p.relative_to(root))
+                    for p, _, _ in problems[1:4]] + ["..."] * (len(problems) > 4)
             detail += f" (and {len(problems) - 1} more: {', '.join(more)})"
-        fix = ("fetch the files themselves: git lfs pull" if any("git-lfs pointer" in m for _, m in problems) else
-               f"restore them (git checkout -- data/{folder}) or remake them (README, 'How data/ was made')")
-        out.append(Check(what, False, detail, fix))
+        out.append(Check(what, False, detail, _data_fix(folder, problems, data)))
     return out
+
+
+def _data_fix(folder: str, problems: list, data: Path) -> str:
+    """The way forward for a folder's problems: after the worst kind, the first of that kind."""
+    from msr_tutorial import manifest
+
+    kinds = [kind for _, _, kind in problems]
+    if "lfs" in kinds:
+        return "fetch the files themselves: git lfs pull"
+    if "manifest" in kinds:
+        return f"restore it: git checkout -- data/{manifest.NAME} (or, if data/ was remade, write it: make manifest)"
+    if "changed" in kinds:
+        first = next(p for p, _, kind in problems if kind == "changed").relative_to(data).as_posix()
+        return (f"restore them (git checkout -- data/{folder}) or remake them ({manifest.remake(first)}; README, "
+                f"'How data/ was made')")
+    first = next(p for p, _, kind in problems if kind == "unlisted").relative_to(data)
+    return (f"if you made it, list it: python -m msr_tutorial.manifest data/{first.parent.as_posix()} "
+            f"(else remove it)")
 
 
 def _begins(path: Path, magic: bytes) -> bool:

@@ -111,6 +111,7 @@ DAMAGE = {"truncate": _truncate, "lfs": _lfs, "delete": lambda p: p.unlink(), "e
 ])
 def test_a_damaged_data_file_fails_with_its_name(tmp_path, folder, name, damage, message):
     shutil.copytree(ROOT / "data" / folder, tmp_path / "data" / folder)
+    shutil.copy(ROOT / "data" / "MANIFEST.sha256", tmp_path / "data")  # the other folders' entries: missing there
     by_folder = {c.what.split(" (")[0]: c for c in doctor.check_data(tmp_path)}
     assert by_folder[f"data/{folder}"].ok  # the copy itself is whole
     DAMAGE[damage](tmp_path / "data" / folder / name)
@@ -122,6 +123,7 @@ def test_a_damaged_data_file_fails_with_its_name(tmp_path, folder, name, damage,
 
 def test_several_damaged_files_make_one_line(tmp_path):
     shutil.copytree(ROOT / "data" / "models", tmp_path / "data" / "models")
+    shutil.copy(ROOT / "data" / "MANIFEST.sha256", tmp_path / "data")
     for p in sorted((tmp_path / "data" / "models").rglob("*.pt")):
         _lfs(p)
     check = {c.what: c for c in doctor.check_data(tmp_path)}["data/models"]
