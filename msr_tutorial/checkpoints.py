@@ -225,8 +225,17 @@ def _model(state: dict):
     return dqn, spec, config
 
 
-def check_writable(out: Path, what: str = "out_dir (--out)") -> None:
-    """Make `out` if needed; a clear error naming it as `what` if files cannot be written there."""
+def check_writable(out: Path, what: str = "out_dir (--out)", create: bool = True) -> None:
+    """Make `out` if needed (with `create`); a clear error naming it as `what` if it cannot be a
+    folder (a file, a symbolic link that leads nowhere) or files cannot be written there."""
+    out = Path(out)
+    if out.is_symlink() and not out.exists():
+        raise ValueError(f"{what} {str(out)!r} is a symbolic link that leads to no folder (a loop, or its target is "
+                         f"missing); give another folder")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{what} {str(out)!r} is a file, not a folder; give another folder")
+    if not create:
+        return
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"

@@ -45,13 +45,13 @@ class Config:
     baseline: bool = False
     """with msr: also train agents without MSR on the same seeds, in the same batch"""
     sigma: float = 1e-8
-    """MSR's σ (eq. 9-10), a small positive shift that keeps ρ defined at zero reward"""
+    """MSR's σ (eq. 9-10), a small positive shift that keeps ρ defined at zero reward, in (0, 1)"""
     episodes: int = 500
     """episodes per agent"""
     gamma: float = 0.9
     """discount γ (paper: 0.9 maze/UAV, 0.99 LunarLander)"""
     lr: float = 3e-3
-    """Adam learning rate (paper: 1e-4 for UAV and LunarLander; the maze's is not given)"""
+    """Adam learning rate, in (0, 1) (paper: 1e-4 for UAV and LunarLander; the maze's is not given)"""
     batch_size: int = 32
     """minibatch size per agent and gradient step (paper: 32)"""
     buffer_size: int = 50_000
@@ -80,7 +80,8 @@ class Config:
     """fast: the hand-written backward and one Adam over all weights (the default); autograd: the
     readable `DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam` (the same table bit for bit)"""
     terminal_scale: float = 1.0
-    """ablation: multiply the stored reward of terminating transitions by this (raw rewards unchanged)"""
+    """ablation: multiply the stored reward of terminating transitions by this, in (0, 1000] (raw rewards
+    unchanged)"""
     env_kwargs: dict = field(default_factory=dict)
     """keyword arguments for the environment's constructor"""
     eval_every: int = 0
@@ -135,8 +136,16 @@ class Config:
             setattr(self, name, checks.count(getattr(self, name), name, low))
         if self.batch_size > min(self.buffer_size, 2**20):
             raise ValueError(f"batch_size must be at most buffer_size (and 2**20), got {self.batch_size!r}")
-        for name in ("sigma", "lr", "terminal_scale"):
-            setattr(self, name, checks.real(getattr(self, name), name, 0, low_open=True))
+        # Upper bounds where a larger value cannot be meant: Adam steps of a learning rate >= 1 blow any
+        # of these networks' weights up to inf within a few updates; σ is a small shift (eq. 9-10), and
+        # one >= 1 outweighs the rewards it shifts (up to 1e308 it also overflows); a terminal scale
+        # beyond 1000 (MSR's own factor is below π/2) squares past float32's range in the TD loss.
+        for name, high in (("sigma", 1.0), ("lr", 1.0), ("terminal_scale", 1000.0)):
+            setattr(self, name, checks.real(getattr(self, name), name, 0, high, low_open=True,
+                                            high_open=name != "terminal_scale"))
+        if self.baseline and not self.msr:
+            raise ValueError("baseline=True (--baseline) adds agents without MSR beside the MSR agents, so it needs "
+                             "msr=True (--msr); without MSR every agent is a baseline already: leave baseline out")
         for name in ("gamma", "eps_start", "eps_end"):
             setattr(self, name, checks.real(getattr(self, name), name, 0, 1))
         if self.max_grad_norm is not None:

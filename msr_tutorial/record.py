@@ -188,6 +188,14 @@ with frames, is under 8 MB). On a disk with a few KB left, rerun 0.41's file wri
 without end and ignore Ctrl-C and SIGTERM, so the room is checked up front, not found missing."""
 
 
+def check_recording_room(path: Path) -> None:
+    """An OSError (ENOSPC) naming `path` unless its folder has `RECORDING_MIN_FREE` bytes free."""
+    free = shutil.disk_usage(path.parent).free
+    if free < RECORDING_MIN_FREE:  # rerun's file writer can hang, deaf to signals, on a disk that fills
+        raise OSError(errno.ENOSPC, f"only {free / 2**20:.1f} MiB free, and a recording needs at least "
+                                    f"{RECORDING_MIN_FREE // 2**20} MiB of room", str(path))
+
+
 class _RecordingFile:
     """A recording stream written to `path` through a temporary file, renamed on `close()` only
     after rerun has flushed it and it reads back whole (header and footer), so an interrupted run
@@ -196,13 +204,22 @@ class _RecordingFile:
     start."""
 
     def __init__(self, path: str | os.PathLike, blueprint):
+        from .locks import exclusive
+
         self.path = check_recording_path(path)
         self.tmp = self.path.with_name(f".{self.path.name}.partial")
+        # One writer per recording: a second one would remove (or write into) this one's partial file.
+        self._lock = contextlib.ExitStack()
+        self._lock.enter_context(exclusive(self.path, "the recording"))
+        try:
+            self._open(blueprint)
+        except BaseException:
+            self._lock.close()
+            raise
+
+    def _open(self, blueprint) -> None:
         self.tmp.unlink(missing_ok=True)
-        free = shutil.disk_usage(self.path.parent).free
-        if free < RECORDING_MIN_FREE:  # rerun's file writer can hang, deaf to signals, on a disk that fills
-            raise OSError(errno.ENOSPC, f"only {free / 2**20:.1f} MiB free, and a recording needs at least "
-                                        f"{RECORDING_MIN_FREE // 2**20} MiB of room", str(self.path))
+        check_recording_room(self.path)
         self.rec = import_rerun().RecordingStream("msr_tutorial")
         try:
             self.rec.save(self.tmp, default_blueprint=blueprint)
@@ -221,15 +238,18 @@ class _RecordingFile:
             with contextlib.suppress(Exception):
                 self.rec.disconnect()
             self.tmp.unlink(missing_ok=True)
+            self._lock.close()
             raise OSError(errno.EIO, "the recording was not completely written (a full disk?)", str(self.path)) \
                 from None
         os.replace(self.tmp, self.path)
+        self._lock.close()
         return self.path
 
     def discard(self) -> None:
         with contextlib.suppress(Exception):
             self.rec.disconnect()
         self.tmp.unlink(missing_ok=True)
+        self._lock.close()
 
 
 def _plain(value):
@@ -278,6 +298,7 @@ class Recorder:
                  frame_every: int = 4):
         self.every = checks.count(every, "record_every (--record-every)")
         self.path, self.agents = check_recording_path(path), agents
+        check_recording_room(self.path)  # up front, before any training (checked again when the file opens)
         self.frame_every = checks.count(frame_every, "frame_every")
         self.file = self.trainer = self.scene = None  # opened at the first callback, when the agents are known
         self.frame, self.next_stage, self.last_stage = 0, every, None

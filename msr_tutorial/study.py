@@ -180,8 +180,16 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
     one chunk of its seeds (an agent's run depends only on its seed); so does `checkpoint_every`,
     which does not change results. `callbacks` go to `train`.
     """
+    from .locks import exclusive
+
     count(eval_episodes, "eval_episodes", 0)
     configs = part_configs(name, schedule, parts, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
+    with exclusive(out, "the study folder (--out)"):  # one study command at a time (each part is locked too)
+        return _run_parts(name, out, schedule, configs, progress, command, eval_episodes, callbacks)
+
+
+def _run_parts(name, out, schedule, configs: dict, progress, command, eval_episodes, callbacks) -> dict:
+    """`run_study`'s parts, one after another, into OUT (whose lock the caller holds)."""
     tables = {}
     for part, config in configs.items():
         out_dir = Path(out) / part_folder(name, schedule, part)
@@ -207,14 +215,17 @@ def merge_study_chunks(name: str, out: str | os.PathLike, part: str, chunk_roots
     for a study with schedules) of each of `chunk_roots` (the `--out` of `study NAME --parts PART
     --seeds ...` runs); the merged part goes where the study writes it. `seeds` and `episodes`
     override the part's as in `run_study`. Returns its folder."""
+    from .locks import exclusive
+
     config = part_configs(name, schedule, [part], seeds=seeds, episodes=episodes)[part]
     sub = part_folder(name, schedule, part)
     chunks = [Path(root) / sub for root in chunk_roots]
-    missing = [str(c) for c in chunks if not (c / "config.json").is_file()]
-    if missing:
-        raise FileNotFoundError(f"no finished chunk run in {', '.join(missing)}: run `study {name} --parts {part} "
-                                f"--seeds ... --out ROOT` for each chunk first, or check the folders")
-    return merge_chunks(chunks, Path(out) / sub, config, command)
+    with exclusive(out, "the study folder (--out)"):  # not while a study command writes there
+        missing = [str(c) for c in chunks if not (c / "config.json").is_file()]
+        if missing:
+            raise FileNotFoundError(f"no finished chunk run in {', '.join(missing)}: run `study {name} --parts "
+                                    f"{part} --seeds ... --out ROOT` for each chunk first, or check the folders")
+        return merge_chunks(chunks, Path(out) / sub, config, command)
 
 
 def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: str | None = None) -> Path:
@@ -227,6 +238,15 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
     `command`), rows in the part's agent order. Each chunk must be complete, of `config` up to its
     seeds, and together they must hold every seed of `config` once. Returns `out_dir`.
     """
+    from .locks import exclusive
+
+    chunks, out = [Path(c) for c in chunks], Path(out_dir)
+    with exclusive(out, "the part's folder"):
+        return _merge(chunks, out, config, command)
+
+
+def _merge(chunks: list[Path], out: Path, config: Config, command) -> Path:
+    """`merge_chunks` into `out`, whose lock the caller holds."""
     import dataclasses
     import json
 
@@ -236,9 +256,8 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
     from .evaluate import read_eval, read_evals, write_eval, write_evals
     from .kernels import describe, same_results
     from .records import atomic_write_bytes, read_records, write_records
-    from .train import _completed_table, check_digests, check_same_config, digests, read_run_config
+    from .train import _completed_table, _table_names, check_digests, check_same_config, digests, read_run_config
 
-    chunks, out = [Path(c) for c in chunks], Path(out_dir)
     seen: list[int] = []
     made_from = []  # the chunks' commands
     kernels: list = []  # every sitting's kernels, of every chunk
@@ -247,7 +266,7 @@ def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: st
         made_from.append(saved["command"])
         if not saved["complete"]:
             raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
-        check_digests(c, saved)
+        check_digests(c, saved, _table_names(config, "records.csv.gz"))
         for k in saved.get("kernels") or [None]:
             if kernels and not same_results(kernels[0], k):
                 if len(kernels) == 1 and c == chunks[0]:

@@ -30,7 +30,8 @@ from .records import atomic_write_bytes, frame, remove_temporaries, write_record
 from .replay import ReplayBuffer
 from .rng import AgentRandom
 
-__all__ = ["Trainer", "train", "torch_settings", "check_memory", "memory_needed", "read_run_config"]
+__all__ = ["Trainer", "Diverged", "train", "accept_run", "torch_settings", "check_memory", "check_disk",
+           "memory_needed", "read_run_config", "check_digests"]
 
 
 class Trainer:
@@ -96,7 +97,10 @@ class Trainer:
         if self.global_step >= c.learning_starts and self.buffer.size >= c.batch_size \
                 and self.global_step % c.train_freq == 0:
             idx = self.rand.integers(t, AgentRandom.SAMPLE, self.buffer.size, c.batch_size)
-            self.ep_loss += self.dqn.update(self.buffer.sample(idx))
+            loss = self.dqn.update(self.buffer.sample(idx))
+            if not np.isfinite(loss).all():  # NaN or inf: the weights have overflowed, and stay so
+                raise Diverged(self, loss)
+            self.ep_loss += loss
             self.ep_updates += 1
 
         # 6. Every C steps, θ⁻ ← θ.
@@ -209,6 +213,34 @@ class Trainer:
         return self.table()
 
 
+class Diverged(ValueError):
+    """An agent's TD loss became NaN or inf: its weights overflowed float32, and every later update
+    keeps them so. The run stops (it is never marked complete); the message names the agent, the
+    step and the likely cause."""
+
+    def __init__(self, trainer: Trainer, loss: np.ndarray):
+        bad = np.flatnonzero(~np.isfinite(loss))
+        c, i = trainer.config, int(bad[0])
+        if c.lr > 0.01:
+            cause, fix = f"the learning rate lr = {c.lr:g} (these networks train with 1e-4 to 3e-3)", "a smaller --lr"
+        elif c.terminal_scale > 100:
+            cause, fix = f"terminal_scale = {c.terminal_scale:g}", "a smaller --terminal-scale"
+        else:
+            cause, fix = "rewards too large for the learning rate", "a smaller --lr or a --max-grad-norm"
+        more = f" (and {bad.size - 1} more agents)" if bad.size > 1 else ""
+        self.agent, self.step = trainer.specs[i]["agent"], trainer.global_step
+        super().__init__(f"agent {self.agent}{more} diverged at global step {self.step} (in its episode "
+                         f"{int(trainer.episode_count[i]) + 1}): its TD loss is {loss[i]}, its weights overflowed; "
+                         f"likely cause: {cause}. The run is not complete; train again with {fix}")
+
+
+ROW_MEMORY = 2048
+"""Bytes of memory one record-table row takes while a run is held in memory: the row's dict
+(about 1.4 KB, measured with tracemalloc), its share of the final table and of the CSV text."""
+ROW_DISK = {".csv": 128, ".gz": 32}
+"""Bytes one row takes in records.csv (measured: 106) and in records.csv.gz (24), rounded up."""
+
+
 def memory_needed(config: Config, n_agents: int, obs_dim: int, n_actions: int) -> int:
     """Bytes a run's networks and replay buffers take (a lower bound): online and target weights,
     their gradients and Adam's two moments (5 copies of float32 weights), and the preallocated
@@ -219,18 +251,70 @@ def memory_needed(config: Config, n_agents: int, obs_dim: int, n_actions: int) -
     return n_agents * (5 * 4 * weights + config.buffer_size * per_transition)
 
 
-def check_memory(config: Config, n_agents: int, obs_dim: int, n_actions: int) -> None:
-    """A clear error before any allocation when the run cannot fit this machine's memory (instead
-    of a MemoryError, or the kernel's OOM killer, after minutes of set-up)."""
+def _gib(n: float) -> str:
+    """A size in bytes as people read it: 12 KiB, 3.4 MiB, 1.9 GiB, 232.8 TiB."""
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n >= size:
+            return f"{n / size:,.1f} {unit}"
+    return f"{n / 2**10:.0f} KiB"
+
+
+def memory_available() -> tuple[int, str, str] | None:
+    """(bytes, what they are, what else to do) this process can still allocate, as far as it can tell: the
+    machine's memory, or, under a lower address-space limit (`ulimit -v`, RLIMIT_AS), the room
+    left below it. None where neither can be read (not a POSIX system)."""
     try:
-        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+        room = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+    what, hint = f"this machine's {_gib(room)}", ""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY:
+            with open("/proc/self/statm") as f:  # the address space this process already holds
+                used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            if soft - used < room:
+                room = max(soft - used, 0)
+                what = (f"the {_gib(room)} of address space this process has left under its limit "
+                        f"(ulimit -v, RLIMIT_AS: {_gib(soft)})")
+                hint = "raise that limit, or "
+    except (ImportError, OSError, ValueError):  # no resource module or no /proc: the machine's memory
+        pass
+    return room, what, hint
+
+
+def check_memory(config: Config, n_agents: int, obs_dim: int, n_actions: int) -> None:
+    """A clear error before any allocation when the run cannot fit the memory this process may use
+    (instead of a MemoryError, or the kernel's OOM killer, after minutes of set-up): its networks
+    and replay buffers, and its record table (`ROW_MEMORY` a row), each on its own."""
+    available = memory_available()
+    if available is None:
         return
+    room, what, hint = available
     need = memory_needed(config, n_agents, obs_dim, n_actions)
-    if need > total:
-        raise ValueError(f"the run needs at least {need / 2**30:.1f} GiB for {n_agents} agents' networks and "
-                         f"replay buffers, more than this machine's {total / 2**30:.1f} GiB: use fewer seeds or "
-                         f"a smaller hidden or buffer_size")
+    rows = n_agents * config.episodes * ROW_MEMORY
+    if need > room:
+        raise ValueError(f"the run needs at least {_gib(need)} for {n_agents} agents' networks and replay "
+                         f"buffers, more than {what}: {hint}use fewer seeds or a smaller hidden or buffer_size")
+    if need + rows > room:
+        raise ValueError(f"the record table of {n_agents} agents x {config.episodes:,} episodes needs about "
+                         f"{_gib(rows)} of memory (with the networks, {_gib(need + rows)}), more than {what}: "
+                         f"{hint}use fewer episodes or seeds, or split the seeds over several runs")
+
+
+def check_disk(config: Config, folder: Path, records_file: str) -> None:
+    """A clear error up front when the record table (`ROW_DISK` a row, twice: the next copy is
+    written before the last is replaced) cannot fit on the disk of `folder`."""
+    import shutil
+
+    need = 2 * len(config.agents()) * config.episodes * ROW_DISK[Path(records_file).suffix]
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise ValueError(f"the record table of {len(config.agents())} agents x {config.episodes:,} episodes needs "
+                         f"about {_gib(need)} on disk, more than the {_gib(free)} free for out_dir {str(folder)!r}: "
+                         f"use fewer episodes or seeds, or free space (or choose another out_dir)")
 
 
 def _float32(obs: np.ndarray) -> np.ndarray:
@@ -265,30 +349,52 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
     names the table (`records.csv.gz` for a compressed one). `resume=True`
     continues from `checkpoint.pt` if there is one; a finished run is not retrained.
     With `model_dir`, each agent's final Q-network is saved there (`save_models`).
-    """
-    from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models
-    from .evaluate import write_evals
 
+    One process at a time writes a run folder: it is locked (`locks.exclusive`) for the whole
+    call, and a second writer is refused with the first one's pid. A run whose TD loss turns NaN
+    or inf stops with `Diverged` and stays incomplete.
+    """
+    from .checkpoints import check_writable
+    from .locks import exclusive
+
+    _check_arguments(config, out_dir, resume, model_dir)
     now = in_force()  # the kernels this run computes with (a clear error for an unknown MSR_KERNELS)
-    if out_dir is not None and not str(out_dir).strip():
-        raise ValueError("out_dir must name a folder, got an empty path (use '.' for the current folder)")
-    if model_dir is not None:
-        if not str(model_dir).strip():
-            raise ValueError("model_dir must name a folder, got an empty path")
-        check_writable(Path(model_dir), "model_dir (--save-model)")
     if out_dir is None:
         trainer = Trainer(config)
         table = trainer.run(callbacks, progress)
         if model_dir is not None:
+            from .checkpoints import save_models
             save_models(trainer, model_dir)
         return table
     out = Path(out_dir)
-    check_writable(out)
+    check_writable(out, create=False)  # a path that cannot be a folder (a symlink loop, a file) says so first
+    with exclusive(out, "the run folder (out_dir, --out)"):
+        return _train_in(out, config, resume, callbacks, progress, command, model_dir, records_file, now)
+
+
+def _check_arguments(config, out_dir, resume, model_dir) -> None:
+    """One clear line for arguments of the wrong kind (from Python; the command line makes them right)."""
+    if not isinstance(config, Config):
+        example = f"Config(**{config!r})" if isinstance(config, dict) else "Config.for_env('maze', seeds=(0, 1))"
+        raise ValueError(f"config must be a Config, e.g. {example[:80]}, got a {type(config).__name__}")
+    for name, value in (("out_dir", out_dir), ("model_dir", model_dir)):
+        if value is not None and not isinstance(value, (str, os.PathLike)):
+            raise ValueError(f"{name} must be a folder's path (a str or os.PathLike), got {value!r}")
+        if value is not None and not str(value).strip():
+            raise ValueError(f"{name} must name a folder, got an empty path (use '.' for the current folder)")
+    if resume and out_dir is None:
+        raise ValueError("resume=True continues the run saved in out_dir: give out_dir (the run's folder), or "
+                         "leave resume out")
+
+
+def _train_in(out: Path, config: Config, resume: bool, callbacks, progress: bool, command, model_dir, records_file,
+              now: dict):
+    """`train` into `out`, whose lock the caller holds."""
+    from .checkpoints import check_writable, load_checkpoint, save_checkpoint, save_models
+    from .evaluate import write_evals
+
     ckpt, records_path, config_path = out / "checkpoint.pt", out / records_file, out / "config.json"
     meta = {"config": dataclasses.asdict(config), "command": command, "kernels": [now]}
-    remove_temporaries(out, [ckpt.name, records_path.name, config_path.name, "evals.csv.gz"])
-    if model_dir is not None:
-        remove_temporaries(model_dir, [f"{s['agent']}.pt" for s in config.agents()])
     if config_path.exists():
         old = read_run_config(config_path)
         meta["command"] = old.get("command") or command
@@ -297,13 +403,16 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
             raise ValueError(f"out_dir {str(out)!r} already holds a run; pass resume=True (--resume) "
                              f"to continue it, or choose another out_dir")
         check_same_config(old["config"], config, config_path)
+        if old.get("diverged"):
+            raise ValueError(f"{out} holds a run that diverged ({old['diverged'].split('. ')[0]}); resumed, it would "
+                             f"again (runs are deterministic): train with other values in another out_dir")
         if old["complete"] and records_path.exists():
             table = _completed_table(records_path, config)
             if config.eval_every:
                 _completed_evals(out / "evals.csv.gz")
-            check_digests(out, old)  # whole and well-formed, but is it the table the run wrote?
+            check_digests(out, old, _table_names(config, records_path.name))  # is it the table the run wrote?
             if model_dir is None or _models_saved(config, model_dir):
-                return table
+                return table  # nothing to write (also on read-only media)
             # the models of a completed run are missing (a full disk, or --save-model added): the
             # run is deterministic, so it is retrained (from its checkpoint if one is left) to save them,
             # where the kernels are the run's own (elsewhere the retrained tables would differ)
@@ -313,6 +422,12 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
                                  f"kernels ({describe(now)}) are not the run's ({describe(made_with)}): retrained "
                                  f"here its tables would change; save the models where the run was made, or "
                                  f"train afresh in another out_dir")
+    check_writable(out)
+    if model_dir is not None:
+        check_writable(Path(model_dir), "model_dir (--save-model)")
+        remove_temporaries(model_dir, [f"{s['agent']}.pt" for s in config.agents()])
+    remove_temporaries(out, [ckpt.name, records_path.name, config_path.name, "evals.csv.gz"])
+    check_disk(config, out, records_file)
     trainer = load_checkpoint(ckpt, config) if resume and ckpt.exists() else Trainer(config)
     atomic_write_bytes(config_path, json.dumps({**meta, "complete": False}, indent=2).encode())
 
@@ -326,17 +441,27 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
         write_tables(t, t.table())
         save_checkpoint(t, ckpt)
 
-    table = trainer.run(callbacks, progress, checkpoint)
+    try:
+        table = trainer.run(callbacks, progress, checkpoint)
+    except Diverged as e:  # said in config.json, so that a --resume refuses at once (it would diverge again)
+        atomic_write_bytes(config_path, json.dumps({**meta, "complete": False, "diverged": str(e)},
+                                                   indent=2).encode())
+        raise
     # The results first (records, evaluations, then config.json saying they are complete), then
     # what is optional (the models): a full disk while saving the models loses no result.
     write_tables(trainer, table)
-    names = [records_path.name] + (["evals.csv.gz"] if config.eval_every else [])
-    atomic_write_bytes(config_path, json.dumps({**meta, "complete": True, "sha256": digests(out, names)},
+    atomic_write_bytes(config_path, json.dumps({**meta, "complete": True,
+                                                "sha256": digests(out, _table_names(config, records_path.name))},
                                                indent=2).encode())
     if model_dir is not None:
         save_models(trainer, model_dir)
     ckpt.unlink(missing_ok=True)
     return table
+
+
+def _table_names(config: Config, records_name: str) -> list[str]:
+    """The tables a completed run's digests cover: its records, and its evaluations if it has them."""
+    return [records_name] + (["evals.csv.gz"] if config.eval_every else [])
 
 
 def resumed_kernels(saved, now: dict) -> list:
@@ -355,14 +480,82 @@ def digests(folder: Path, names) -> dict:
     return {name: hashlib.sha256((Path(folder) / name).read_bytes()).hexdigest() for name in names}
 
 
-def check_digests(folder: Path, saved: dict) -> None:
-    """A clear error if a table of a completed run no longer has the SHA-256 its config.json holds
-    (an edit by hand, or damage); runs made before the digests were kept have none to check."""
-    for name, digest in (saved.get("sha256") or {}).items():
-        path = Path(folder) / name
+DIGEST_TABLES = ("records.csv", "records.csv.gz", "evals.csv.gz")
+"""The tables a completed run's digests must cover, where the run has them."""
+
+
+def check_digests(folder: Path, saved: dict, names=None) -> None:
+    """A clear error unless the completed run in `folder` (its config.json: `saved`) has well-formed
+    SHA-256 digests of its tables `names` (None: those of `DIGEST_TABLES` in the folder) and each
+    table still has its digest. A run whose digests are missing or malformed (config.json edited,
+    or made by a version before digests were kept) is refused too: `accept_run` (the `accept`
+    command) adds them for tables their owner vouches for."""
+    import re
+
+    folder = Path(folder)
+    names = [n for n in DIGEST_TABLES if (folder / n).is_file()] if names is None else list(names)
+    sha = saved.get("sha256")
+    well_formed = isinstance(sha, dict) and all(isinstance(v, str) and re.fullmatch("[0-9a-f]{64}", v)
+                                                for v in sha.values())
+    if not well_formed or any(n not in sha for n in names):
+        what = "no digests" if not sha else ("malformed digests" if not well_formed else
+                                             f"no digest of {[n for n in names if n not in sha][0]}")
+        raise ValueError(f"{folder / 'config.json'} marks its run complete but holds {what} of its tables "
+                         f"('sha256'): it was edited, or made before digests were kept. If the tables are as the run "
+                         f"wrote them, accept them explicitly: python -m msr_tutorial accept {folder}; else delete "
+                         f"the folder and train afresh")
+    for name, digest in sha.items():
+        path = folder / name
         if path.is_file() and digests(folder, [name])[name] != digest:
             raise ValueError(f"{path} was changed after its run completed (its SHA-256 differs from the one in "
                              f"config.json); delete it and rerun the same command with --resume to remake it")
+
+
+def accept_run(folder: str | os.PathLike) -> dict:
+    """Add the SHA-256 digests of its tables to a completed run made before digests were kept (or
+    whose config.json lost them), so that it can be resumed, merged and checked like a new one;
+    returns them. The tables must read back whole and be that run's (every agent, episodes 1..N);
+    whether a value in them was changed by hand cannot be told: that is what the caller vouches
+    for. config.json records that the digests were accepted, when and by which command."""
+    import datetime
+
+    from .locks import exclusive
+
+    folder = Path(folder)
+    path = folder / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no run in {folder}: it has no config.json")
+    with exclusive(folder, "the run folder"):
+        saved = read_run_config(path)
+        if not saved["complete"]:
+            raise ValueError(f"{folder} holds an unfinished run: finish it (rerun its command with --resume); "
+                             f"its digests are written when it completes")
+        config = Config(**saved["config"])
+        records = next((n for n in ("records.csv.gz", "records.csv") if (folder / n).is_file()), None)
+        if records is None:
+            raise FileNotFoundError(f"{folder} has no records.csv(.gz): there is no table to accept")
+        names = _table_names(config, records)
+        try:
+            check_digests(folder, saved, names)
+        except ValueError as e:
+            if "was changed after" in str(e):
+                raise
+        else:
+            raise ValueError(f"{folder} has its digests already, and its tables match them: nothing to accept")
+        _completed_table(folder / records, config)
+        if config.eval_every:
+            _completed_evals(folder / "evals.csv.gz")
+        sha = digests(folder, names)
+        when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")
+        note = (f"added on {when} by `python -m msr_tutorial accept` (train.accept_run), after the run completed "
+                f"without them: whoever ran it vouched for the tables; that they are the run's own was not checked")
+        atomic_write_bytes(path, json.dumps({**saved, "sha256": sha, "sha256_accepted": note}, indent=2).encode())
+    from . import manifest
+
+    where = manifest.locate(path)
+    if where is not None and (where[0] / manifest.NAME).is_file():  # committed data: its manifest entry too
+        manifest.update([path])
+    return sha
 
 
 def read_run_config(path: Path) -> dict:

@@ -123,9 +123,9 @@ def test_full_disk_while_saving_models_keeps_the_results_and_a_rerun_saves_them(
 
 def test_full_tmpfs_train_and_models(tiny_fs, tmp_path, capsys):
     mnt, fill = tiny_fs
-    fill(4096)  # room for config.json, not for the table of 20 agents
+    fill(4096)  # room for config.json, not for the table of 20 agents: refused up front, with the sizes
     code, _, err = cli(["train", "--seeds", "0-19", *QUICK, "--checkpoint-every", "0", "--out", mnt / "a"], capsys)
-    one_line_error(code, err, "records.csv", "No space left on device")
+    one_line_error(code, err, "the record table of 20 agents x 5 episodes needs about 25 KiB on disk", "KiB free")
     assert leftovers(mnt / "a") == []
     fill(4 * 4096)
     code, _, err = cli(["train", "--seeds", "0-7", *QUICK, "--save-model", mnt / "m", "--out", tmp_path / "b"], capsys)
@@ -411,7 +411,7 @@ def test_oversized_runs_are_refused_up_front(tmp_path, capsys):
     for extra in (["--seeds", str(2**63)], ["--seeds", "0-100000"], ["--hidden", "100000,100000"]):
         code, _, err = cli(["train", *QUICK, *extra, "--out", tmp_path / "x"], capsys)
         one_line_error(code, err)
-    with pytest.raises(ValueError, match="needs at least .* GiB .*fewer seeds"):
+    with pytest.raises(ValueError, match="needs at least .* (GiB|TiB) .*fewer seeds"):
         check_memory(Config(seeds=range(10_000), hidden=(4096, 4096)), 10_000, 4, 4)
 
 
@@ -552,9 +552,9 @@ def test_messages_name_the_option_the_user_gave(tmp_path, capsys):
         one_line_error(code, err, words)
     (tmp_path / "afile").write_text("")
     code, _, err = cli(["train", *QUICK, "--save-model", tmp_path / "afile", "--out", tmp_path / "b"], capsys)
-    one_line_error(code, err, "model_dir (--save-model)", "is not a writable folder", "give another folder")
+    one_line_error(code, err, "model_dir (--save-model)", "is a file, not a folder", "give another folder")
     code, _, err = cli(["train", *QUICK, "--out", tmp_path / "afile"], capsys)
-    one_line_error(code, err, "out_dir (--out)", "is not a writable folder")
+    one_line_error(code, err, "out_dir (--out)", "is a file, not a folder")
     code, _, err = cli(["record", "--model", ROOT / "data/maze_eta_sweep/config.json", "--out", tmp_path / "r.rrd"],
                        capsys)
     one_line_error(code, err, "config.json is not a file saved by torch", "save it again")
