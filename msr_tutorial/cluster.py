@@ -6,7 +6,9 @@ Ray task (`num_cpus=1`, retried if its worker dies) that trains, checkpoints and
 agents with the ordinary `study.run_study` into its own folder, OUT/.chunks/<part>/<seeds>/;
 the driver then merges the chunks (`study.merge_chunks`) into exactly the files a local run
 writes in OUT/<part>/ and removes the chunk folders. Rerunning the same command skips finished
-parts and chunks, and an interrupted chunk resumes from its checkpoint.
+parts and chunks, and an interrupted chunk resumes from its checkpoint; its first line says what
+it found in OUT/.chunks/ (`earlier_run`), and it goes on with that split of the seeds. A local
+instance listens on 127.0.0.1 only (`_this_machine_only`).
 
 Nothing here imports Ray until `run_study_ray` is called: `train`, `study --engine local` (the
 default), the notebooks and the tests of everything else never start it.
@@ -19,6 +21,7 @@ merged even without a shared filesystem.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
@@ -47,6 +50,51 @@ def chunks_of(seeds, size: int) -> list[tuple[int, ...]]:
 
 def _chunk_name(seeds) -> str:
     return "seeds-" + "_".join(str(s) for s in seeds)
+
+
+def _chunk_seeds(folder: Path) -> tuple[int, ...] | None:
+    """The seeds of a chunk folder (seeds-0_1: (0, 1)); None for any other name."""
+    head, _, tail = folder.name.partition("-")
+    seeds = tail.split("_")
+    return tuple(int(s) for s in seeds) if head == "seeds" and all(s.isdigit() for s in seeds) else None
+
+
+def _earlier_chunks(out: Path, name, schedule, part) -> list[Path]:
+    """The chunk folders of `part` that an interrupted run left in OUT/.chunks/."""
+    where = out / CHUNKS / part_folder(name, schedule, part)
+    return sorted(d for d in where.iterdir() if d.is_dir()) if where.is_dir() else []
+
+
+def _split(folders, seeds) -> list[tuple[int, ...]] | None:
+    """The chunks of `folders` in order, if they split `seeds` as a run does (consecutive chunks, every
+    seed once); else None. A run makes all its chunk folders before any trains, so an interrupted
+    one leaves a whole split."""
+    chunks, where = [_chunk_seeds(d) for d in folders], {s: k for k, s in enumerate(seeds)}
+    if not chunks or any(c is None or c[0] not in where for c in chunks):
+        return None
+    chunks.sort(key=lambda c: where[c[0]])
+    return chunks if tuple(s for c in chunks for s in c) == tuple(seeds) else None
+
+
+def earlier_run(out, name: str, schedule, parts, configs) -> str | None:
+    """One line on the chunk folders an interrupted run (Ctrl-C, a killed driver) left in OUT/.chunks/
+    for `parts`, or None where there are none: the finished ones are reused as they are, the others
+    resume from their checkpoints (`_run_chunks` goes on with the earlier split of the seeds, whatever
+    --chunk-seeds or the CPUs say now); folders that do not split a part's seeds are not used."""
+    out, finished, resume, other = Path(out), 0, 0, 0
+    for part in parts:
+        folders = _earlier_chunks(out, name, schedule, part)
+        if _split(folders, configs[part].seeds) is None:
+            other += len(folders)
+            continue
+        done = sum(_complete(d / part_folder(name, schedule, part)) for d in folders)
+        finished, resume = finished + done, resume + len(folders) - done
+    found = finished + resume + other
+    if not found:
+        return None
+    line = (f"found {found} chunk folder{'s' * (found != 1)} of an earlier run in {out / CHUNKS}/: {finished} "
+            f"finished (reused), {resume} to resume")
+    return line + (f", {other} of another split of the seeds (not used, removed after the merge)" if other else "")
 
 
 def check_address(address: str) -> None:
@@ -82,13 +130,35 @@ STARTUP_TRIES = 3
 2-core machine one try can run out)."""
 
 
+@contextlib.contextmanager
+def _this_machine_only():
+    """Ray's single-machine mode while a local instance starts: the node's address is 127.0.0.1, and
+    with it gcs_server, the raylet, the agents and every worker listen on 127.0.0.1 only (on Linux they
+    listen on every interface by default; a Ray gRPC server keeps to localhost only when its node's
+    address is 127.0.0.1). `ray.init(_node_ip_address="127.0.0.1")` cannot do it: Ray replaces
+    127.0.0.1 by the host's address unless this switch, Ray's default on Windows and macOS, is off.
+    RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 sets it only when Ray is imported; set here for the start only,
+    so that joining a cluster later in the same process (a notebook) keeps the host's address."""
+    from ray._private import ray_constants
+
+    before = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before
+
+
 def _init_ray(ray, address, runtime_env) -> None:
-    """`ray.init` for a study: a local instance (address None) that does not come up in time is
-    tried again, then one line with what to do, instead of an exception from Ray's internals."""
+    """`ray.init` for a study: a local instance (address None) listens on 127.0.0.1 only
+    (`_this_machine_only`), and one that does not come up in time is tried again, then one line with
+    what to do, instead of an exception from Ray's internals. A cluster's addresses are Ray's own."""
     for attempt in range(1, STARTUP_TRIES + 1):
         try:
-            ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
-                     log_to_driver=False, logging_level="ERROR", configure_logging=False, runtime_env=runtime_env)
+            with _this_machine_only() if address is None else contextlib.nullcontext():
+                ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
+                         log_to_driver=False, logging_level="ERROR", configure_logging=False,
+                         runtime_env=runtime_env)
             return
         except ConnectionError as e:
             raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
@@ -177,7 +247,8 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
                   address: str | None = None) -> dict:
     """`study.run_study` on Ray: the same files in OUT (bit for bit), made by one Ray task per chunk
     of `chunk_seeds` seeds (None: one chunk per CPU of the cluster). `address`: `auto` or HOST:PORT
-    of a running cluster; None starts a local Ray instance (no dashboard) and stops it at the end.
+    of a running cluster; None starts a local Ray instance (no dashboard, listening on 127.0.0.1 only)
+    and stops it at the end.
     Returns {part: record table}."""
     if chunk_seeds is not None:
         count(chunk_seeds, "chunk_seeds", 1)
@@ -188,6 +259,9 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
         check_address(address)
     todo = [part for part in configs if not _complete(out / part_folder(name, schedule, part))]
     if todo:
+        found = earlier_run(out, name, schedule, todo, configs)
+        if found:  # first, before Ray's own lines
+            print(found, flush=True)
         ray = _ray()
         package = str(Path(__file__).resolve().parent)
         on_term = signal.getsignal(signal.SIGTERM)
@@ -230,7 +304,8 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
     reporter = Progress.remote()
     jobs, folders, done_before = {}, {part: [] for part in todo}, 0
     for part in todo:
-        for chunk in chunks_of(configs[part].seeds, size):
+        seeds = configs[part].seeds
+        for chunk in _split(_earlier_chunks(out, name, schedule, part), seeds) or chunks_of(seeds, size):
             root = out / CHUNKS / part_folder(name, schedule, part) / _chunk_name(chunk)
             root.mkdir(parents=True, exist_ok=True)
             folder = root / part_folder(name, schedule, part)
