@@ -28,7 +28,11 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     try:
         for part in text.split(","):
             lo, _, hi = part.partition("-")
-            seeds.extend(range(int(lo), int(hi or lo) + 1))
+            lo, hi = int(lo), int(hi or lo)
+            if hi < lo:
+                raise argparse.ArgumentTypeError(f"seeds {text!r}: the range {part!r} is empty ({lo} > {hi}); write "
+                                                 f"the lower seed first, e.g. '{hi}-{lo}'")
+            seeds.extend(range(lo, hi + 1))
     except ValueError:
         raise argparse.ArgumentTypeError(f"seeds must look like '0-9' or '0,2,5', got {text!r}") from None
     return tuple(seeds)
@@ -153,6 +157,20 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                    help="with --web: the address the viewer's servers listen on (default: 127.0.0.1, this machine "
                         "only; 0.0.0.0 lets anyone on the network connect)")
+    v.add_argument("--port", type=int, default=None, metavar="PORT",
+                   help="with --web: the web viewer's port, the one in the printed address (default: 9090, or "
+                        "the next free one)")
+    v.add_argument("--grpc-port", type=int, default=None, metavar="PORT",
+                   help="with --web: the port the recording streams from to the page (default: 9876, or the "
+                        "next free one)")
+
+    a = sub.add_parser("accept", help="add the table digests to completed runs made before digests were kept",
+                       description="A completed run's config.json holds the SHA-256 of its tables, checked before "
+                                   "it is resumed or merged; a run without them (made by an earlier version, or "
+                                   "config.json edited) is refused. `accept` adds them for tables you vouch for "
+                                   "(that a value in them was not changed cannot be told), and says so in "
+                                   "config.json.")
+    a.add_argument("folders", nargs="+", metavar="RUN", help="a run's folder (its --out), or several")
 
     sub.add_parser("doctor", help="pre-flight checklist: Python and package versions, the Jupyter kernel, data/, "
                                   "the viewer's offline assets, the widgets' front end",
@@ -177,13 +195,18 @@ def _train(args: dict, argv) -> int:
         raise ValueError("--out must name a folder, got an empty path (use . for the current folder)")
     model_dir = None if save_model is None else (save_model or f"{out}/models")
     saved_before = set() if model_dir is None else _model_files(model_dir, config)
-    try:
-        table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
-                      command="python -m msr_tutorial " + shlex.join(argv))
-    except BaseException:
-        if recorder is not None:
-            recorder.discard()
-        raise
+    from .locks import exclusive
+
+    # the recording's lock before any training (its file is opened at the end of the first episode)
+    with exclusive(record, "the recording (--record)") if record else contextlib.nullcontext():
+        try:
+            table = train(config, out, resume=resume, progress=not quiet, callbacks=callbacks, model_dir=model_dir,
+                          command="python -m msr_tutorial " + shlex.join(argv))
+        except BaseException:
+            if recorder is not None:
+                recorder.discard()
+            raise
+        path = recorder.close(table, config) if recorder is not None else None
     print(f"wrote {len(table['agent'])} rows for {len(set(table['agent']))} agents to {out}/records.csv")
     if model_dir is not None:
         saved = _model_files(model_dir, config)
@@ -192,7 +215,6 @@ def _train(args: dict, argv) -> int:
         print(f"saved {len(saved)} models to {model_dir}/" if saved != saved_before
               else f"the run was already complete: its models are in {model_dir}/")
     if recorder is not None:
-        path = recorder.close(table, config)
         print(f"wrote {path}" if path else "the run was already complete: no recording written")
     return 0
 
@@ -221,7 +243,8 @@ def _record(args: dict) -> int:
 
 
 WEB_VIEWER_PORT, GRPC_PORT = 9090, 9876
-"""The ports of `replay --web` (rerun's defaults), fixed so that the printed address is the one it serves."""
+"""The ports `replay --web` prefers (rerun's defaults); taken, it picks the next free ones (`viewer.pick_ports`)
+and prints the address it serves."""
 
 WEB_VIEWER_OPTIONS = "&hide_welcome_screen&persist=0"
 """Query options of rerun's web viewer page: no welcome screen (it fetches rerun's examples list from the
@@ -230,13 +253,17 @@ page still asks the web for a font, rerun's latest release and rerun's usage sta
 has no option against these; blocked, they change nothing."""
 
 
-def web_viewer_url(bind: str) -> str:
+def _viewer_host(bind: str) -> str:
+    return "localhost" if bind in ("0.0.0.0", "::") else bind
+
+
+def web_viewer_url(bind: str, port: int = WEB_VIEWER_PORT, grpc_port: int = GRPC_PORT) -> str:
     """The address of `replay --web`'s viewer, with the recording's stream and `WEB_VIEWER_OPTIONS`."""
     from urllib.parse import quote
 
-    host = "localhost" if bind in ("0.0.0.0", "::") else bind
-    stream = quote(f"rerun+http://{host}:{GRPC_PORT}/proxy", safe="")
-    return f"http://{host}:{WEB_VIEWER_PORT}/?url={stream}{WEB_VIEWER_OPTIONS}"
+    host = _viewer_host(bind)
+    stream = quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
+    return f"http://{host}:{port}/?url={stream}{WEB_VIEWER_OPTIONS}"
 
 
 def rerun_binary() -> str:
@@ -261,13 +288,20 @@ def _replay(args: dict) -> int:
     check_recording_file(path, complete=True)
     env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "warn")}  # no INFO lines, only problems
     if args["web"]:
-        cmd = [rerun_binary(), "--web-viewer-port", str(WEB_VIEWER_PORT), "--port", str(GRPC_PORT),
+        from .viewer import launch, pick_ports, wait_serving
+
+        ports = pick_ports(args["bind"], args["port"], args["grpc_port"], (WEB_VIEWER_PORT, GRPC_PORT))
+        cmd = [rerun_binary(), "--web-viewer-port", str(ports[0]), "--port", str(ports[1]),
                "--serve-web", "--bind", args["bind"], str(path)]
-        print(f"rerun's web viewer: {web_viewer_url(args['bind'])}  (Ctrl-C stops it)", flush=True)
+        viewer, stderr = launch(cmd, env)
+    elif args["port"] is not None or args["grpc_port"] is not None:
+        raise ValueError("--port and --grpc-port go with --web (the desktop viewer serves no page)")
     else:
-        cmd = [rerun_binary(), str(path)]
-    viewer = subprocess.Popen(cmd, env=env)
+        viewer = subprocess.Popen([rerun_binary(), str(path)], env=env)
     try:
+        if args["web"]:  # the address only once this process serves it
+            wait_serving(viewer, stderr, _viewer_host(args["bind"]), ports)
+            print(f"rerun's web viewer: {web_viewer_url(args['bind'], *ports)}  (Ctrl-C stops it)", flush=True)
         return viewer.wait()
     finally:  # Ctrl-C or SIGTERM here: close the viewer too, so no server is left listening
         if viewer.poll() is None:
@@ -285,6 +319,7 @@ INTERRUPTED = {
     "record": "no recording was written; run the same command again",
     "replay": "the viewer was closed",
     "doctor": "run it again to see every check",
+    "accept": "run it again: a folder's config.json is either as it was or has its digests",
 }
 """What an interrupted command tells its user, per command."""
 
@@ -322,6 +357,12 @@ def _run(parser, command: str, args: dict, argv) -> int:
         if command == "doctor":
             from .doctor import report
             return report()
+        if command == "accept":
+            from .train import accept_run
+            for folder in args["folders"]:
+                sha = accept_run(folder)
+                print(f"{folder}: accepted " + ", ".join(f"{n} (sha256 {d[:12]}...)" for n, d in sha.items()))
+            return 0
         if command == "study":
             from .study import run_study
             if args["out"] is not None and not args["out"].strip():

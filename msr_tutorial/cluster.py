@@ -257,6 +257,16 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
     out = Path(out)
     if address is not None:
         check_address(address)
+    from .locks import exclusive
+
+    with exclusive(out, "the study folder (--out)"):  # one study command at a time (its chunks are locked too)
+        return _study_on_ray(name, out, configs, progress, command, eval_episodes, schedule, seeds, episodes,
+                             checkpoint_every, chunk_seeds, address)
+
+
+def _study_on_ray(name, out: Path, configs: dict, progress, command, eval_episodes, schedule, seeds, episodes,
+                  checkpoint_every, chunk_seeds, address) -> dict:
+    """`run_study_ray` into OUT, whose lock the caller holds."""
     todo = [part for part in configs if not _complete(out / part_folder(name, schedule, part))]
     if todo:
         found = earlier_run(out, name, schedule, todo, configs)

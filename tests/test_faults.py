@@ -580,8 +580,10 @@ def test_replay_web_prints_one_line_and_runs_the_viewer_itself(monkeypatch, caps
     monkeypatch.delenv("RUST_LOG", raising=False)
     code, out, _ = cli(["replay", "--web", ROOT / "data/recordings/maze_dqn_msr.rrd"], capsys)
     assert code == 0 and out.count("\n") == 1
-    assert "http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy" + WEB_VIEWER_OPTIONS in out
-    assert calls[-1][0] == rerun_binary() and Path(rerun_binary()).is_file()
+    cmd = calls[-1]  # 9090 and 9876 unless another viewer on this machine holds them
+    port, grpc = cmd[cmd.index("--web-viewer-port") + 1], cmd[cmd.index("--port") + 1]
+    assert f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy" + WEB_VIEWER_OPTIONS in out
+    assert cmd[0] == rerun_binary() and Path(rerun_binary()).is_file()
     assert viewer.kwargs["env"]["RUST_LOG"] == "warn"
 
 
