@@ -137,10 +137,17 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--checkpoint-every", type=int, default=None, metavar="STEPS",
                     help="override every part's checkpoint interval in global steps (results do not change)")
     st.add_argument("--engine", choices=("local", "ray"), default="local",
-                    help="local: each part as one batch in this process (the default); ray: each part split into "
-                         "chunks of seeds, one Ray task each, merged into the same files (see README, 'Scaling out')")
+                    help="local: the parts on this machine, up to --jobs at once (the default); ray: each part split "
+                         "into chunks of seeds, one Ray task each, merged into the same files (see README, 'Scaling "
+                         "out')")
+    st.add_argument("--jobs", type=int, default=None, metavar="N",
+                    help="with --engine local: parts (or chunks) trained at once, each in its own process; the same "
+                         "files as one after another (default: this machine's cores, fewer where memory is short; "
+                         "1: one after another in this process)")
     st.add_argument("--chunk-seeds", type=int, default=None, metavar="K",
-                    help="with --engine ray: seeds per chunk (default: one chunk per CPU of the cluster)")
+                    help="split each part into chunks of K seeds, trained side by side and merged into the part's "
+                         "files (for a study with fewer parts than cores, e.g. lunar); with --engine ray the default "
+                         "is one chunk per CPU of the cluster")
     st.add_argument("--address", default=None, metavar="auto|HOST:PORT",
                     help="with --engine ray: join a running Ray cluster (default: a local one, stopped at the end)")
     st.add_argument("--merge-chunks", default=None, metavar="ROOT[,ROOT...]",
@@ -364,7 +371,6 @@ def _run(parser, command: str, args: dict, argv) -> int:
                 print(f"{folder}: accepted " + ", ".join(f"{n} (sha256 {d[:12]}...)" for n, d in sha.items()))
             return 0
         if command == "study":
-            from .study import run_study
             if args["out"] is not None and not args["out"].strip():
                 raise ValueError("--out must name a folder, got an empty path (leave it out for the default)")
             out = args["out"] or f"data/{args['name']}_study"
@@ -382,13 +388,17 @@ def _run(parser, command: str, args: dict, argv) -> int:
                           eval_episodes=args["eval_episodes"], schedule=args["schedule"], seeds=args["seeds"],
                           episodes=args["episodes"], checkpoint_every=args["checkpoint_every"])
             if args["engine"] == "ray":
+                if args["jobs"] is not None:
+                    raise ValueError("--jobs goes with --engine local (Ray places one task per CPU itself)")
                 from .cluster import run_study_ray
                 tables = run_study_ray(args["name"], out, parts, chunk_seeds=args["chunk_seeds"],
                                        address=args["address"], **common)
             else:
-                if args["chunk_seeds"] is not None or args["address"] is not None:
-                    raise ValueError("--chunk-seeds and --address go with --engine ray")
-                tables = run_study(args["name"], out, parts, **common)
+                if args["address"] is not None:
+                    raise ValueError("--address goes with --engine ray (a local study needs no cluster)")
+                from .jobs import run_study_jobs
+                tables = run_study_jobs(args["name"], out, parts, jobs=args["jobs"], chunk_seeds=args["chunk_seeds"],
+                                        **common)
             from .study import SCHEDULES
             if args["name"] in SCHEDULES:
                 out = f"{out}/{args['schedule'] or next(iter(SCHEDULES[args['name']]))}"

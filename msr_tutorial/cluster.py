@@ -36,7 +36,7 @@ import numpy as np
 from .checks import count
 from .study import merge_chunks, part_configs, part_folder, run_study
 
-__all__ = ["run_study_ray", "chunks_of", "check_address"]
+__all__ = ["run_study_ray", "chunks_of", "check_address", "chunk_roots", "merge_part", "is_complete", "chunk_command"]
 
 CHUNKS = ".chunks"
 """OUT's folder for the chunks while a study runs on Ray (removed once its parts are merged)."""
@@ -304,6 +304,42 @@ def _study_on_ray(name, out: Path, configs: dict, progress, command, eval_episod
                      schedule=schedule, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
 
 
+def chunk_roots(out: Path, name: str, schedule, part: str, seeds, size: int) -> list[tuple[tuple[int, ...], Path]]:
+    """The chunks a study splits `part`'s `seeds` into, each with its root OUT/.chunks/<part>/seeds-…/
+    (made here): the split an interrupted run left on disk if there is one (`earlier_run`), else
+    consecutive chunks of `size` seeds. The chunk's own run is ROOT/<part>/ (`part_folder`)."""
+    out = Path(out)
+    chunks = _split(_earlier_chunks(out, name, schedule, part), seeds) or chunks_of(seeds, size)
+    roots = []
+    for chunk in chunks:
+        root = out / CHUNKS / part_folder(name, schedule, part) / _chunk_name(chunk)
+        root.mkdir(parents=True, exist_ok=True)
+        roots.append((chunk, root))
+    return roots
+
+
+def merge_part(out: Path, name: str, schedule, part: str, config, roots, command) -> None:
+    """Merge the finished chunks `roots` of `part` into OUT/<part>/ (`study.merge_chunks`, byte for
+    byte the part run whole), then remove the chunks, and OUT/.chunks/ once it is empty."""
+    out = Path(out)
+    merge_chunks([root / part_folder(name, schedule, part) for root in roots], out / part_folder(name, schedule, part),
+                 config, command)
+    shutil.rmtree(out / CHUNKS / part_folder(name, schedule, part), ignore_errors=True)
+    for folder in sorted((out / CHUNKS).rglob("*"), reverse=True) + [out / CHUNKS]:
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+
+
+def is_complete(folder: Path) -> bool:
+    """Whether `folder` holds a finished run (a missing or unreadable config.json: not finished)."""
+    return _complete(Path(folder))
+
+
+def chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:
+    """The local command that makes the same chunk (a record of what each chunk's run was)."""
+    return _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes)
+
+
 def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes, schedule, episodes,
                 checkpoint_every, chunk_seeds):
     from tqdm.auto import tqdm
@@ -314,12 +350,9 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
     reporter = Progress.remote()
     jobs, folders, done_before = {}, {part: [] for part in todo}, 0
     for part in todo:
-        seeds = configs[part].seeds
-        for chunk in _split(_earlier_chunks(out, name, schedule, part), seeds) or chunks_of(seeds, size):
-            root = out / CHUNKS / part_folder(name, schedule, part) / _chunk_name(chunk)
-            root.mkdir(parents=True, exist_ok=True)
+        for chunk, root in chunk_roots(out, name, schedule, part, configs[part].seeds, size):
             folder = root / part_folder(name, schedule, part)
-            folders[part].append(folder)
+            folders[part].append(root)
             if _complete(folder):
                 done_before += len(configs[part].agents()) // len(configs[part].seeds) * len(chunk) \
                     * configs[part].episodes
@@ -353,11 +386,7 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
     finally:
         bar.close()
     for part in todo:
-        merge_chunks(folders[part], out / part_folder(name, schedule, part), configs[part], command)
-        shutil.rmtree(out / CHUNKS / part_folder(name, schedule, part), ignore_errors=True)
-    for folder in sorted((out / CHUNKS).rglob("*"), reverse=True) + [out / CHUNKS]:
-        if folder.is_dir() and not any(folder.iterdir()):
-            folder.rmdir()  # empty once every part is merged
+        merge_part(out, name, schedule, part, configs[part], folders[part], command)
 
 
 def _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:

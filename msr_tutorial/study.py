@@ -49,7 +49,7 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "merge_chunks",
+           "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
            "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
@@ -185,11 +185,12 @@ def run_study(name: str, out: str | os.PathLike, parts=None, progress: bool = Tr
     count(eval_episodes, "eval_episodes", 0)
     configs = part_configs(name, schedule, parts, seeds=seeds, episodes=episodes, checkpoint_every=checkpoint_every)
     with exclusive(out, "the study folder (--out)"):  # one study command at a time (each part is locked too)
-        return _run_parts(name, out, schedule, configs, progress, command, eval_episodes, callbacks)
+        return run_parts(name, out, schedule, configs, progress, command, eval_episodes, callbacks)
 
 
-def _run_parts(name, out, schedule, configs: dict, progress, command, eval_episodes, callbacks) -> dict:
-    """`run_study`'s parts, one after another, into OUT (whose lock the caller holds)."""
+def run_parts(name, out, schedule, configs: dict, progress, command, eval_episodes, callbacks) -> dict:
+    """`run_study`'s parts {part: Config}, one after another, into OUT, whose lock the caller holds
+    (`run_study`, or `jobs.run_study_jobs` for the processes it starts)."""
     tables = {}
     for part, config in configs.items():
         out_dir = Path(out) / part_folder(name, schedule, part)

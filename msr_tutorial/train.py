@@ -251,7 +251,7 @@ def memory_needed(config: Config, n_agents: int, obs_dim: int, n_actions: int) -
     return n_agents * (5 * 4 * weights + config.buffer_size * per_transition)
 
 
-def _gib(n: float) -> str:
+def format_size(n: float) -> str:
     """A size in bytes as people read it: 12 KiB, 3.4 MiB, 1.9 GiB, 232.8 TiB."""
     for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
         if n >= size:
@@ -267,7 +267,7 @@ def memory_available() -> tuple[int, str, str] | None:
         room = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):
         return None
-    what, hint = f"this machine's {_gib(room)}", ""
+    what, hint = f"this machine's {format_size(room)}", ""
     try:
         import resource
 
@@ -277,8 +277,8 @@ def memory_available() -> tuple[int, str, str] | None:
                 used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
             if soft - used < room:
                 room = max(soft - used, 0)
-                what = (f"the {_gib(room)} of address space this process has left under its limit "
-                        f"(ulimit -v, RLIMIT_AS: {_gib(soft)})")
+                what = (f"the {format_size(room)} of address space this process has left under its limit "
+                        f"(ulimit -v, RLIMIT_AS: {format_size(soft)})")
                 hint = "raise that limit, or "
     except (ImportError, OSError, ValueError):  # no resource module or no /proc: the machine's memory
         pass
@@ -296,11 +296,12 @@ def check_memory(config: Config, n_agents: int, obs_dim: int, n_actions: int) ->
     need = memory_needed(config, n_agents, obs_dim, n_actions)
     rows = n_agents * config.episodes * ROW_MEMORY
     if need > room:
-        raise ValueError(f"the run needs at least {_gib(need)} for {n_agents} agents' networks and replay "
+        raise ValueError(f"the run needs at least {format_size(need)} for {n_agents} agents' networks and replay "
                          f"buffers, more than {what}: {hint}use fewer seeds or a smaller hidden or buffer_size")
     if need + rows > room:
         raise ValueError(f"the record table of {n_agents} agents x {config.episodes:,} episodes needs about "
-                         f"{_gib(rows)} of memory (with the networks, {_gib(need + rows)}), more than {what}: "
+                         f"{format_size(rows)} of memory (with the networks, {format_size(need + rows)}), more than "
+                         f"{what}: "
                          f"{hint}use fewer episodes or seeds, or split the seeds over several runs")
 
 
@@ -313,7 +314,8 @@ def check_disk(config: Config, folder: Path, records_file: str) -> None:
     free = shutil.disk_usage(folder).free
     if need > free:
         raise ValueError(f"the record table of {len(config.agents())} agents x {config.episodes:,} episodes needs "
-                         f"about {_gib(need)} on disk, more than the {_gib(free)} free for out_dir {str(folder)!r}: "
+                         f"about {format_size(need)} on disk, more than the {format_size(free)} free for out_dir "
+                         f"{str(folder)!r}: "
                          f"use fewer episodes or seeds, or free space (or choose another out_dir)")
 
 

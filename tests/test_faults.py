@@ -478,12 +478,12 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
 
 
 def test_interrupted_study_and_replay_do_not_advise_resume(monkeypatch, tmp_path, capsys):
-    from msr_tutorial import study
+    from msr_tutorial import jobs
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(study, "run_study", interrupted)
+    monkeypatch.setattr(jobs, "run_study_jobs", interrupted)
     code, _, err = cli(["study", "uav", "--out", tmp_path], capsys)
     assert code == 130 and "--resume" not in err and "run the same command again" in err
     monkeypatch.setattr(subprocess, "Popen", interrupted)

@@ -1,0 +1,137 @@
+"""`study … --jobs N`: a study's parts (or chunks of their seeds) side by side, each in its own process,
+writing the files they write one after another: byte for byte, resumable, stopped cleanly by Ctrl-C."""
+
+import importlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from msr_tutorial import jobs
+from msr_tutorial.__main__ import main
+from msr_tutorial.checkpoints import load_model
+
+TINY = ["--seeds", "0", "--episodes", "30", "--eval-episodes", "2", "--no-progress"]
+
+
+def cli(args, capsys):
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as e:
+        code = e.code
+    return code, *capsys.readouterr()
+
+
+def files(root: Path) -> dict:
+    """{relative path: bytes} of a study's files; config.json without `command` (it names --out and
+    --jobs) and `chunks` (a merged part lists its chunks' commands)."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            data = p.read_bytes()
+            if p.name == "config.json":
+                meta = json.loads(data)
+                meta.pop("command")
+                meta.pop("chunks", None)
+                data = json.dumps(meta, sort_keys=True).encode()
+            out[str(p.relative_to(root))] = data
+    return out
+
+
+def test_jobs_2_writes_the_files_of_jobs_1_byte_for_byte(tmp_path, capsys):
+    args = ["study", "uav", "--parts", "dqn,dqn_terminal", *TINY]
+    assert cli([*args, "--out", tmp_path / "seq", "--jobs", "1"], capsys)[0] == 0
+    code, out, _ = cli([*args, "--out", tmp_path / "par", "--jobs", "2"], capsys)
+    assert code == 0 and "dqn: 60 rows for 2 agents" in out and "dqn_terminal: 30 rows for 1 agents" in out
+    seq, par = files(tmp_path / "seq"), files(tmp_path / "par")
+    assert len(seq) == 11 and seq == par  # tables, evaluations, greedy evaluations, models, configs
+    assert cli([*args, "--out", tmp_path / "par", "--jobs", "2"], capsys)[0] == 0  # complete: read back
+    assert files(tmp_path / "par") == par
+
+
+def test_chunks_of_seeds_side_by_side_merge_into_the_part(tmp_path, capsys):
+    """`--chunk-seeds` (a study with fewer parts than cores): the tables byte for byte, the same models."""
+    args = ["study", "uav", "--parts", "dqn", "--seeds", "0-1", "--episodes", "30", "--eval-episodes", "2",
+            "--no-progress"]
+    assert cli([*args, "--out", tmp_path / "seq", "--jobs", "1"], capsys)[0] == 0
+    assert cli([*args, "--out", tmp_path / "ch", "--jobs", "2", "--chunk-seeds", "1"], capsys)[0] == 0
+    assert not (tmp_path / "ch" / ".chunks").exists()
+    seq, ch = files(tmp_path / "seq"), files(tmp_path / "ch")
+    assert seq.keys() == ch.keys()
+    for name in seq:
+        if name.endswith(".pt"):  # re-serialized by the merge: the same weights, not the same bytes
+            a, b = load_model(tmp_path / "seq" / name)[0], load_model(tmp_path / "ch" / name)[0]
+            assert all(torch.equal(x, y) for x, y in zip(a.q_network.agent_params(0), b.q_network.agent_params(0)))
+        else:
+            assert seq[name] == ch[name], name
+
+
+def test_a_part_that_fails_in_its_process_is_one_line(tmp_path, capsys):
+    args = ["study", "uav", "--parts", "dqn,dqn_terminal", *TINY, "--out", tmp_path, "--jobs", "2"]
+    (tmp_path / "short" / "dqn").mkdir(parents=True)
+    (tmp_path / "short" / "dqn" / "config.json").write_text(json.dumps({"config": {"env": "maze"}, "complete": True}))
+    code, _, err = cli(args, capsys)
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert "holds a run with another config" in err
+
+
+def test_memory_caps_the_number_of_jobs(monkeypatch):
+    from msr_tutorial.study import part_configs
+
+    configs = list(part_configs("uav", parts=["dqn", "double"], seeds=(0,), episodes=30).values())
+    monkeypatch.setattr(jobs, "cores", lambda: 8)
+    assert jobs.jobs_for(None, configs) == (2, None)  # one per part at most
+    need = jobs._need(configs[0])
+    assert need > jobs.PROCESS_MEMORY
+    room = (int(1.5 * need), "this machine's 1.5 parts", "")
+    monkeypatch.setattr(importlib.import_module("msr_tutorial.train"), "memory_available", lambda: room)
+    n, line = jobs.jobs_for(None, configs)
+    assert n == 1 and line.startswith("--jobs: 2 parts at once would need about") and "running 1 at a time" in line
+
+
+def test_jobs_must_be_a_count_and_local(tmp_path, capsys):
+    code, _, err = cli(["study", "maze", "--out", tmp_path, "--jobs", "0"], capsys)
+    assert code == 2 and "jobs (--jobs) must be an integer >= 1, got 0" in err
+    code, _, err = cli(["study", "maze", "--out", tmp_path, "--jobs", "2", "--engine", "ray"], capsys)
+    assert code == 2 and "--jobs goes with --engine local" in err
+
+
+def test_ctrl_c_stops_every_part_and_the_same_command_resumes(tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C): exit 130, no part's process left, and the
+    same command then finishes with the files of an uninterrupted run."""
+    args = [sys.executable, "-m", "msr_tutorial", "study", "uav", "--parts", "dqn,double", "--seeds", "0",
+            "--episodes", "300", "--eval-episodes", "2", "--checkpoint-every", "2000", "--no-progress"]
+    proc = subprocess.Popen([*args, "--out", str(tmp_path / "run"), "--jobs", "2"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    checkpoints = [tmp_path / "run" / "short" / p / "checkpoint.pt" for p in ("dqn", "double")]
+    deadline = time.monotonic() + 240
+    while not all(c.exists() for c in checkpoints) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    if proc.poll() is not None:
+        pytest.skip("the study finished before both parts had a checkpoint (a fast machine)")
+    children = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) >= 3  # the driver and a process per part
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted; run the same command again" in err and "Traceback" not in err
+    for _ in range(100):  # none left (multiprocessing's resource tracker ends once the driver has)
+        left = subprocess.run(["pgrep", "-a", "-g", str(proc.pid)], capture_output=True, text=True).stdout
+        if not left:
+            break
+        time.sleep(0.1)
+    assert not left
+    assert not any((tmp_path / "run" / "short" / p / "config.json").read_text().count('"complete": true')
+                   for p in ("dqn", "double"))
+    again = subprocess.run([*args, "--out", str(tmp_path / "run"), "--jobs", "2"], capture_output=True, text=True,
+                           timeout=600)
+    assert again.returncode == 0, again.stderr
+    whole = subprocess.run([*args, "--out", str(tmp_path / "whole"), "--jobs", "1"], capture_output=True, text=True,
+                           timeout=600)
+    assert whole.returncode == 0
+    assert files(tmp_path / "run") == files(tmp_path / "whole")
