@@ -9,7 +9,7 @@ KERNEL := msr-tutorial
 WHEELHOUSE ?=
 OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
 
-.PHONY: lab test doctor exercises strip-notebooks bench bench-ray data uav-calibration uav-study lunar-study manifest venv \
+.PHONY: lab test doctor exercises strip-notebooks bench bench-ray bench-study data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
 venv: $(STAMP)
@@ -133,6 +133,10 @@ bench: $(STAMP)
 # One study part (the maze's) with --engine local against --engine ray on this machine's cores.
 bench-ray: $(STAMP)
 	$(PY) bench/ray_scaling.py
+
+# What a study costs: small UAV and LunarLander studies one part after another, --jobs 2 and on Ray (README).
+bench-study: $(STAMP)
+	$(PY) bench/study_cost.py
 
 # For a room without internet: every wheel of environment.txt (with their dependencies; setuptools, which
 # the editable install builds with, is pinned there too) for this platform and CPython 3.11, in wheelhouse/
