@@ -1,7 +1,7 @@
 """What a study costs: small versions of the UAV and LunarLander studies run one part after another,
 with `--jobs 2`, and on a local Ray instance, in one run.
 
-    python bench/study_cost.py [--uav-episodes 300] [--lunar-episodes 150]      # or: make bench-study
+    python bench/study_cost.py [--uav-episodes 600] [--lunar-episodes 300] [--rounds 2]   # or: make bench-study
 
 Each way is a fresh command as a user runs it (a new process; the parts' processes, or Ray's start
 and stop, included), into a fresh folder:
@@ -10,10 +10,12 @@ and stop, included), into a fresh folder:
   and 4 agents) for `--uav-episodes` episodes;
 - lunar: `study lunar --seeds 0-1` (its 2 parts: 6 and 4 agents) for `--lunar-episodes` episodes.
 
-Work is counted as the agent-steps of the record tables (every agent's recorded episodes; a batch
-also steps its finished agents until its slowest one is done, not counted). Checks that every way
-writes the same record tables byte for byte, and prints a Markdown table (wall time, agent-steps/s,
-the ratio against one after another) and one JSON line with every figure.
+Each way runs `--rounds` times, the ways in turn, and its fastest round counts (`rounds_s` in the
+JSON line has them all). Work is counted as the agent-steps of the record tables (every agent's
+recorded episodes; a batch also steps its finished agents until its slowest one is done, not
+counted). Checks that every way writes the same record tables byte for byte, and prints a Markdown
+table (wall time, agent-steps/s, the ratio against one after another) and one JSON line with every
+figure.
 """
 
 from __future__ import annotations
@@ -58,24 +60,30 @@ def tables(out: Path) -> tuple[dict[str, bytes], int]:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--uav-episodes", type=int, default=300)
-    ap.add_argument("--lunar-episodes", type=int, default=150)
+    ap.add_argument("--uav-episodes", type=int, default=600)
+    ap.add_argument("--lunar-episodes", type=int, default=300)
     ap.add_argument("--studies", default="uav,lunar", help="which of uav, lunar (comma-separated)")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="rounds of all ways in turn; each way's best round counts (this machine's speed drifts "
+                         "by up to 2x over minutes: ways run in turn see the same drift)")
     args = ap.parse_args(argv)
     chosen = {k: v for k, v in studies(args.uav_episodes, args.lunar_episodes).items() if k in args.studies.split(",")}
-    results, identical = {}, True
+    results, identical, first = {}, True, {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, study in chosen.items():
-            first = None
-            for way, extra in WAYS.items():
-                out = Path(tmp) / f"{name}_{extra[-1]}"
-                wall = run(out, study, extra)
-                found, steps = tables(out)
-                first = first or found
-                identical &= found == first
-                results[(name, way)] = {"wall_s": round(wall, 1), "agent_steps": steps,
-                                        "agent_steps_per_s": round(steps / wall)}
-                print(f"{name}, {way}: {wall:.1f} s", file=sys.stderr, flush=True)
+            for k in range(args.rounds):
+                for way, extra in WAYS.items():
+                    out = Path(tmp) / f"{name}_{extra[-1]}_{k}"
+                    wall = run(out, study, extra)
+                    found, steps = tables(out)
+                    first.setdefault(name, found)
+                    identical &= found == first[name]
+                    best = results.get((name, way))
+                    if best is None or wall < best["wall_s"]:
+                        results[(name, way)] = {"wall_s": round(wall, 1), "agent_steps": steps,
+                                                "agent_steps_per_s": round(steps / wall)}
+                    results[(name, way)].setdefault("rounds_s", []).append(round(wall, 1))
+                    print(f"{name}, {way}, round {k + 1}: {wall:.1f} s", file=sys.stderr, flush=True)
     print(f"{os.cpu_count()} cores; record tables identical across ways: {identical}\n")
     print("| study (small version) | way | wall time (s) | agent-steps/s | vs one after another |\n"
           "|---|---|---:|---:|---:|")

@@ -98,10 +98,17 @@ def jobs_for(wanted: int | None, configs: list) -> tuple[int, str | None]:
                  f"replay buffers, table and process), more than {what}: running {fit} at a time")
 
 
-def _worker(task: _Task, messages) -> None:
-    """Train `task` in this (child) process, sending ("progress", key, episodes done) now and then and
-    ("done", key) or ("error", key, kind, message, errno, filename) at the end."""
+def _worker(tasks, messages) -> None:
+    """A child process: take tasks from `tasks` until None and train each (the imports, seconds of
+    them, paid once per process, not per part), sending ("progress", key, episodes done) now and
+    then and ("done", key) or ("error", key, kind, message, errno, filename) after each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent stops us
+    while (task := tasks.get()) is not None:
+        messages.put(_train_task(task, messages))
+
+
+def _train_task(task: _Task, messages) -> tuple:
+    """Train one task here; its last message."""
     from .study import run_parts, run_study
 
     last = [0.0]
@@ -115,19 +122,18 @@ def _worker(task: _Task, messages) -> None:
     try:
         if task.seeds is None:
             run_parts(task.name, task.root, task.schedule, {task.part: task.config}, False, task.command,
-                       task.eval_episodes, [report])
+                      task.eval_episodes, [report])
         else:
             run_study(task.name, task.root, [task.part], progress=False, command=task.command,
                       eval_episodes=task.eval_episodes, schedule=task.schedule, seeds=task.seeds,
                       episodes=task.episodes, checkpoint_every=task.checkpoint_every, callbacks=[report])
-    except (ValueError, OSError) as e:
-        messages.put(("error", task.key, "os" if isinstance(e, OSError) else "value", str(e) if not isinstance(
-            e, OSError) else (e.strerror or str(e)), getattr(e, "errno", None), getattr(e, "filename", None)))
-        return
+    except OSError as e:
+        return ("error", task.key, "os", e.strerror or str(e), e.errno, e.filename)
+    except ValueError as e:
+        return ("error", task.key, "value", str(e), None, None)
     except BaseException as e:  # anything else: its type and message, for one line in the parent
-        messages.put(("error", task.key, "crash", f"{type(e).__name__}: {e}", None, None))
-        return
-    messages.put(("done", task.key))
+        return ("error", task.key, "crash", f"{type(e).__name__}: {e}", None, None)
+    return ("done", task.key)
 
 
 def _raise(message: tuple) -> None:
@@ -141,22 +147,24 @@ def _raise(message: tuple) -> None:
 
 
 def _run_tasks(tasks: list[_Task], n: int, total: int, initial: int, progress: bool, desc: str) -> None:
-    """Run `tasks`, at most `n` processes at once, with one progress bar over `total` episodes."""
+    """Run `tasks` in `n` worker processes, with one progress bar over `total` episodes."""
     import multiprocessing
 
     from tqdm.auto import tqdm
 
     ctx = multiprocessing.get_context("spawn")
-    messages = ctx.Queue()
-    pending, running, done = list(tasks), {}, {}
+    todo, messages = ctx.Queue(), ctx.Queue()
+    for task in tasks:
+        todo.put(task)
+    for _ in range(n):
+        todo.put(None)  # one stop sign per worker, after the tasks
+    workers = [ctx.Process(target=_worker, args=(todo, messages), name=f"msr-study-{k}") for k in range(n)]
+    for w in workers:
+        w.start()
+    left, done = {t.key for t in tasks}, {}
     bar = tqdm(total=total, initial=initial, desc=desc, unit="ep", disable=not progress)
     try:
-        while pending or running:
-            while pending and len(running) < n:
-                task = pending.pop(0)
-                proc = ctx.Process(target=_worker, args=(task, messages), name=f"msr-study {task.key}")
-                proc.start()
-                running[task.key] = proc
+        while left:
             try:
                 message = messages.get(timeout=0.5)
             except queue_module.Empty:
@@ -166,22 +174,24 @@ def _run_tasks(tasks: list[_Task], n: int, total: int, initial: int, progress: b
                 bar.n = initial + sum(done.values())
                 bar.refresh()
             elif message is not None and message[0] == "done":
-                running.pop(message[1]).join()
+                left.discard(message[1])
             elif message is not None:
                 _raise(message)
-            for key, proc in list(running.items()):
-                if not proc.is_alive() and proc.exitcode not in (0, None):  # killed (the OOM killer, a signal)
-                    raise ValueError(f"the process of {key} ended with exit status {proc.exitcode} (killed?); "
-                                       f"run the same command again: it resumes from the last checkpoint")
+            dead = [w for w in workers if not w.is_alive() and w.exitcode not in (0, None)]
+            if dead:  # killed (the OOM killer, a signal): its task never reports
+                raise ValueError(f"a study process ended with exit status {dead[0].exitcode} (killed?); run the "
+                                 f"same command again: it resumes from the last checkpoints")
+        for w in workers:
+            w.join()
     finally:
-        for proc in running.values():  # Ctrl-C, SIGTERM or an error: stop the others (each keeps its checkpoint)
-            if proc.is_alive():
-                proc.terminate()
-        for proc in running.values():
-            proc.join(timeout=30)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
+        for w in workers:  # Ctrl-C, SIGTERM or an error: stop the others (each keeps its last checkpoint)
+            if w.is_alive():
+                w.terminate()
+        for w in workers:
+            w.join(timeout=30)
+            if w.is_alive():
+                w.kill()
+                w.join()
         bar.close()
 
 
