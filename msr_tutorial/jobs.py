@@ -2,12 +2,13 @@
 
 A study is a list of independent parts, each a deterministic batch of agents, so they can train
 at the same time in separate processes and write exactly the files they write one after another
-(a test holds this byte for byte). `run_study_jobs` runs up to N parts at once, each in its own
-process (`multiprocessing`'s spawn start, as on macOS and Windows), with one progress bar over
-all of them; with `chunk_seeds` it also splits each part into chunks of its seeds (for a study with
-fewer parts than cores, such as LunarLander's two), trained in OUT/.chunks/ and merged as on Ray
-(`cluster.chunk_roots`, `cluster.merge_part`). Finished parts and chunks are kept, so the same
-command resumes; Ctrl-C or SIGTERM stop every process (each keeps its last checkpoint).
+(a test holds this byte for byte). `run_study_jobs` runs up to N parts at once: this process and
+N − 1 child processes (`multiprocessing`'s spawn start, as on macOS and Windows) take the parts from
+one queue, under one progress bar; with `chunk_seeds` it also splits each part into chunks of its
+seeds (for a study with fewer parts than cores, such as LunarLander's two), trained in OUT/.chunks/
+and merged as on Ray (`cluster.chunk_roots`, `cluster.merge_part`). Finished parts and chunks are
+kept, so the same command resumes; Ctrl-C or SIGTERM stop every process (each keeps its last
+checkpoint).
 
 N defaults to the cores this process may use, capped by memory: each part's networks, replay
 buffers and record table (`train.memory_needed`, `train.ROW_MEMORY`) plus `PROCESS_MEMORY` for the
@@ -104,11 +105,11 @@ def _worker(tasks, messages) -> None:
     then and ("done", key) or ("error", key, kind, message, errno, filename) after each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent stops us
     while (task := tasks.get()) is not None:
-        messages.put(_train_task(task, messages))
+        messages.put(_train_task(task, messages.put))
 
 
-def _train_task(task: _Task, messages) -> tuple:
-    """Train one task here; its last message."""
+def _train_task(task: _Task, send) -> tuple:
+    """Train one task here, `send`ing its progress; returns its last message (Ctrl-C is not caught)."""
     from .study import run_parts, run_study
 
     last = [0.0]
@@ -117,7 +118,7 @@ def _train_task(task: _Task, messages) -> tuple:
         now = time.monotonic()
         if now - last[0] > 0.5 or trainer.done:
             last[0] = now
-            messages.put(("progress", task.key, int(np.minimum(trainer.episode_count, trainer.config.episodes).sum())))
+            send(("progress", task.key, int(np.minimum(trainer.episode_count, trainer.config.episodes).sum())))
 
     try:
         if task.seeds is None:
@@ -131,7 +132,7 @@ def _train_task(task: _Task, messages) -> tuple:
         return ("error", task.key, "os", e.strerror or str(e), e.errno, e.filename)
     except ValueError as e:
         return ("error", task.key, "value", str(e), None, None)
-    except BaseException as e:  # anything else: its type and message, for one line in the parent
+    except Exception as e:  # anything else: its type and message, for one line in the parent
         return ("error", task.key, "crash", f"{type(e).__name__}: {e}", None, None)
     return ("done", task.key)
 
@@ -147,7 +148,9 @@ def _raise(message: tuple) -> None:
 
 
 def _run_tasks(tasks: list[_Task], n: int, total: int, initial: int, progress: bool, desc: str) -> None:
-    """Run `tasks` in `n` worker processes, with one progress bar over `total` episodes."""
+    """Run `tasks` on `n` workers, this process and n − 1 child processes, all taking tasks from one
+    queue, with one progress bar over `total` episodes. (This process trains too: a child's imports
+    take seconds, during which a core would otherwise wait.)"""
     import multiprocessing
 
     from tqdm.auto import tqdm
@@ -158,29 +161,44 @@ def _run_tasks(tasks: list[_Task], n: int, total: int, initial: int, progress: b
         todo.put(task)
     for _ in range(n):
         todo.put(None)  # one stop sign per worker, after the tasks
-    workers = [ctx.Process(target=_worker, args=(todo, messages), name=f"msr-study-{k}") for k in range(n)]
+    workers = [ctx.Process(target=_worker, args=(todo, messages), name=f"msr-study-{k}") for k in range(n - 1)]
     for w in workers:
         w.start()
     left, done = {t.key for t in tasks}, {}
     bar = tqdm(total=total, initial=initial, desc=desc, unit="ep", disable=not progress)
+
+    def handle(message) -> None:
+        if message[0] == "progress":
+            done[message[1]] = message[2]
+            bar.n = initial + sum(done.values())
+            bar.refresh()
+        elif message[0] == "done":
+            left.discard(message[1])
+        else:
+            _raise(message)
+
+    def pump(wait: float = 0.0) -> None:
+        """Handle what the children sent; a child that died without a word is an error."""
+        try:
+            handle(messages.get(timeout=wait) if wait else messages.get_nowait())
+            while True:
+                handle(messages.get_nowait())
+        except queue_module.Empty:
+            pass
+        dead = [w for w in workers if not w.is_alive() and w.exitcode not in (0, None)]
+        if dead:  # killed (the OOM killer, a signal): its task never reports
+            raise ValueError(f"a study process ended with exit status {dead[0].exitcode} (killed?); run the same "
+                             f"command again: it resumes from the last checkpoints")
+
+    def here(message) -> None:  # this process's own task: its progress, and the children's meanwhile
+        handle(message)
+        pump()
+
     try:
+        while (task := todo.get()) is not None:
+            handle(_train_task(task, here))
         while left:
-            try:
-                message = messages.get(timeout=0.5)
-            except queue_module.Empty:
-                message = None
-            if message is not None and message[0] == "progress":
-                done[message[1]] = message[2]
-                bar.n = initial + sum(done.values())
-                bar.refresh()
-            elif message is not None and message[0] == "done":
-                left.discard(message[1])
-            elif message is not None:
-                _raise(message)
-            dead = [w for w in workers if not w.is_alive() and w.exitcode not in (0, None)]
-            if dead:  # killed (the OOM killer, a signal): its task never reports
-                raise ValueError(f"a study process ended with exit status {dead[0].exitcode} (killed?); run the "
-                                 f"same command again: it resumes from the last checkpoints")
+            pump(wait=0.5)
         for w in workers:
             w.join()
     finally:
@@ -199,8 +217,8 @@ def run_study_jobs(name: str, out: str | os.PathLike, parts=None, jobs: int | No
                    chunk_seeds: int | None = None, progress: bool = True, command: str | None = None,
                    eval_episodes: int = 100, schedule: str | None = None, seeds=None, episodes: int | None = None,
                    checkpoint_every: int | None = None, on_cap=print) -> dict:
-    """`study.run_study` with up to `jobs` parts (or chunks of `chunk_seeds` seeds) at once, each in
-    its own process (None: `cores()`, capped by memory; `on_cap` gets the line saying so). The same
+    """`study.run_study` with up to `jobs` parts (or chunks of `chunk_seeds` seeds) at once, here and
+    in child processes (None: `cores()`, capped by memory; `on_cap` gets the line saying so). The same
     files as `run_study` byte for byte; returns {part: record table}."""
     from .checks import count
     from .cluster import chunk_command, chunk_roots, is_complete, merge_part
