@@ -1,7 +1,7 @@
 """What a study costs: small versions of the UAV and LunarLander studies run one part after another,
 with `--jobs 2`, and on a local Ray instance, in one run.
 
-    python bench/study_cost.py [--uav-episodes 600] [--lunar-episodes 300] [--rounds 2]   # or: make bench-study
+    python bench/study_cost.py [--uav-episodes 1000] [--lunar-episodes 300] [--rounds 2]   # or: make bench-study
 
 Each way is a fresh command as a user runs it (a new process; the parts' processes, or Ray's start
 and stop, included), into a fresh folder:
@@ -60,7 +60,7 @@ def tables(out: Path) -> tuple[dict[str, bytes], int]:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--uav-episodes", type=int, default=600)
+    ap.add_argument("--uav-episodes", type=int, default=1000)
     ap.add_argument("--lunar-episodes", type=int, default=300)
     ap.add_argument("--studies", default="uav,lunar", help="which of uav, lunar (comma-separated)")
     ap.add_argument("--rounds", type=int, default=2,
@@ -79,10 +79,11 @@ def main(argv=None) -> None:
                     first.setdefault(name, found)
                     identical &= found == first[name]
                     best = results.get((name, way))
+                    rounds = (best["rounds_s"] if best else []) + [round(wall, 1)]
                     if best is None or wall < best["wall_s"]:
-                        results[(name, way)] = {"wall_s": round(wall, 1), "agent_steps": steps,
-                                                "agent_steps_per_s": round(steps / wall)}
-                    results[(name, way)].setdefault("rounds_s", []).append(round(wall, 1))
+                        best = results[(name, way)] = {"wall_s": round(wall, 1), "agent_steps": steps,
+                                                       "agent_steps_per_s": round(steps / wall)}
+                    best["rounds_s"] = rounds
                     print(f"{name}, {way}, round {k + 1}: {wall:.1f} s", file=sys.stderr, flush=True)
     print(f"{os.cpu_count()} cores; record tables identical across ways: {identical}\n")
     print("| study (small version) | way | wall time (s) | agent-steps/s | vs one after another |\n"
