@@ -115,9 +115,13 @@ def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
 
 
 def test_ray_options_need_the_ray_engine(tmp_path):
-    run = _cli("study", "maze", "--chunk-seeds", "1", "--out", str(tmp_path))
+    """--address is Ray's (--chunk-seeds is also local now: tests/test_jobs.py), --jobs the local engine's."""
+    run = _cli("study", "maze", "--address", "127.0.0.1:1", "--out", str(tmp_path))
     out, err = run.communicate(timeout=60)
-    assert run.returncode == 2 and "--chunk-seeds and --address go with --engine ray" in err
+    assert run.returncode == 2 and "--address goes with --engine ray" in err
+    run = _cli("study", "maze", "--engine", "ray", "--jobs", "2", "--out", str(tmp_path))
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 2 and "--jobs goes with --engine local" in err
 
 
 def test_a_local_instance_that_does_not_start_in_time_is_one_line(tmp_path, monkeypatch):
