@@ -209,21 +209,24 @@ def test_a_second_train_on_one_out_is_refused_naming_the_first(done_run, holder,
 
 
 def test_two_trains_at_once_one_is_refused(tmp_path):
-    """Two real processes on one --out: while the first trains (its lock file is there), the second is
-    refused in one line; the first's table is whole."""
-    args = [sys.executable, "-m", "msr_tutorial", "train", "--seeds", "0-3", *QUICK, "--episodes", "300",
+    """Two real processes on one --out: while the first trains (its lock file is there; its run is
+    minutes long), the second is refused in one line; then the first is stopped (SIGTERM)."""
+    args = [sys.executable, "-m", "msr_tutorial", "train", "--seeds", "0-3", *QUICK, "--episodes", "100000",
             "--out", str(tmp_path), "--resume"]
     first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for _ in range(600):
-        if lock_file(tmp_path).exists() or first.poll() is not None:
-            break
-        time.sleep(0.1)
-    assert lock_file(tmp_path).exists(), "the first run took no lock on its folder"
-    second = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    assert second.returncode == 2 and f"is in use by pid {first.pid}" in second.stderr, second.stderr
-    assert second.stderr.count("\n") == 1
-    assert first.wait(timeout=300) == 0
-    assert len(read_records(tmp_path / "records.csv")) == 4 * 300
+    try:
+        for _ in range(600):
+            if lock_file(tmp_path).exists() or first.poll() is not None:
+                break
+            time.sleep(0.1)
+        assert lock_file(tmp_path).exists(), "the first run took no lock on its folder"
+        second = subprocess.run(args, capture_output=True, text=True, timeout=300)
+        assert first.poll() is None, "the first run ended before the second was refused"
+        assert second.returncode == 2 and f"is in use by pid {first.pid}" in second.stderr, second.stderr
+        assert second.stderr.count("\n") == 1
+    finally:
+        first.terminate()
+        assert first.wait(timeout=120) == 143
 
 
 def test_a_study_and_a_merge_on_a_busy_study_folder_are_refused(tmp_path, holder, capsys):

@@ -10,7 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 import torch
 
 from msr_tutorial import jobs
@@ -102,23 +101,23 @@ def test_jobs_must_be_a_count_and_local(tmp_path, capsys):
     assert code == 2 and "--jobs goes with --engine local" in err
 
 
-def test_ctrl_c_stops_every_part_and_the_same_command_resumes(tmp_path):
-    """SIGINT to the process group (a terminal's Ctrl-C): exit 130, no part's process left, and the
-    same command then resumes and finishes."""
+def test_ctrl_c_stops_every_part_and_keeps_their_checkpoints(tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C) while both parts train: exit 130, no part's
+    process left, each part's last checkpoint kept for the same command to resume from (a resumed
+    run equals an uninterrupted one: tests/test_train.py, tests/test_faults.py)."""
     args = [sys.executable, "-m", "msr_tutorial", "study", "uav", "--parts", "dqn,double", "--seeds", "0",
-            "--episodes", "600", "--eval-episodes", "2", "--checkpoint-every", "1000", "--no-progress"]
-    proc = subprocess.Popen([*args, "--out", str(tmp_path / "run"), "--jobs", "2"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    checkpoints = [tmp_path / "run" / "short" / p / "checkpoint.pt" for p in ("dqn", "double")]
+            "--episodes", "5000", "--eval-episodes", "2", "--checkpoint-every", "500", "--no-progress",
+            "--out", str(tmp_path), "--jobs", "2"]  # minutes of work: interrupted long before its end
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    checkpoints = [tmp_path / "short" / p / "checkpoint.pt" for p in ("dqn", "double")]
     deadline = time.monotonic() + 240
     while not all(c.exists() for c in checkpoints) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
-    if proc.poll() is not None:
-        pytest.skip("the study finished before both parts had a checkpoint (a fast machine)")
+    assert all(c.exists() for c in checkpoints), proc.poll()
     children = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert len(children) >= 2  # the driver (training one part) and a worker process (the other)
     os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted; run the same command again" in err and "Traceback" not in err
     for _ in range(100):  # none left (multiprocessing's resource tracker ends once the driver has)
         left = subprocess.run(["pgrep", "-a", "-g", str(proc.pid)], capture_output=True, text=True).stdout
@@ -126,11 +125,5 @@ def test_ctrl_c_stops_every_part_and_the_same_command_resumes(tmp_path):
             break
         time.sleep(0.1)
     assert not left
-    assert not any((tmp_path / "run" / "short" / p / "config.json").read_text().count('"complete": true')
-                   for p in ("dqn", "double"))
-    again = subprocess.run([*args, "--out", str(tmp_path / "run"), "--jobs", "2"], capture_output=True, text=True,
-                           timeout=600)
-    assert again.returncode == 0, again.stderr  # resumed from the checkpoints (a resume equals an uninterrupted
-    for part in ("dqn", "double"):              # run: tests/test_train.py), every table whole and verified
-        assert f"{part}: 1200 rows for 2 agents" in again.stdout
-        assert json.loads((tmp_path / "run" / "short" / part / "config.json").read_text())["complete"] is True
+    for ckpt in checkpoints:
+        assert ckpt.exists() and json.loads((ckpt.parent / "config.json").read_text())["complete"] is False
