@@ -108,7 +108,10 @@ def test_ctrl_c_stops_every_part_and_keeps_their_checkpoints(tmp_path):
     args = [sys.executable, "-m", "msr_tutorial", "study", "uav", "--parts", "dqn,double", "--seeds", "0",
             "--episodes", "5000", "--eval-episodes", "2", "--checkpoint-every", "500", "--no-progress",
             "--out", str(tmp_path), "--jobs", "2"]  # minutes of work: interrupted long before its end
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # As from a terminal: SIGINT not ignored (a test run may have inherited it ignored, and a Python
+    # started with SIGINT ignored keeps it so: no KeyboardInterrupt).
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     checkpoints = [tmp_path / "short" / p / "checkpoint.pt" for p in ("dqn", "double")]
     deadline = time.monotonic() + 240
     while not all(c.exists() for c in checkpoints) and proc.poll() is None and time.monotonic() < deadline:
