@@ -20,9 +20,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from test_faults import cli, one_line_error
 
 from msr_tutorial import Config, read_records, train
-from msr_tutorial.__main__ import main
 from msr_tutorial.locks import FolderBusy, exclusive, lock_file
 from msr_tutorial.study import merge_study_chunks, run_study
 from msr_tutorial.train import Diverged, accept_run
@@ -31,23 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
 SMALL = dict(episodes=5, learning_starts=50, buffer_size=500, hidden=(8,))
 TINY_STUDY = ["--seeds", "0", "--episodes", "3", "--eval-episodes", "2", "--no-progress"]
-
-
-def cli(args, capsys):
-    """Run `python -m msr_tutorial ARGS` in this process: (exit status, stdout, stderr)."""
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def one_line_error(code, err, *words):
-    assert code == 2, err
-    assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("python -m msr_tutorial: error: "), err
-    for w in words:
-        assert w in err, (w, err)
 
 
 @pytest.fixture

@@ -11,20 +11,12 @@ import time
 from pathlib import Path
 
 import torch
+from test_faults import cli
 
 from msr_tutorial import jobs
-from msr_tutorial.__main__ import main
 from msr_tutorial.checkpoints import load_model
 
 TINY = ["--seeds", "0", "--episodes", "30", "--eval-episodes", "2", "--no-progress"]
-
-
-def cli(args, capsys):
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as e:
-        code = e.code
-    return code, *capsys.readouterr()
 
 
 def files(root: Path) -> dict:
