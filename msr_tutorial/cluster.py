@@ -87,7 +87,7 @@ def earlier_run(out, name: str, schedule, parts, configs) -> str | None:
         if _split(folders, configs[part].seeds) is None:
             other += len(folders)
             continue
-        done = sum(_complete(d / part_folder(name, schedule, part)) for d in folders)
+        done = sum(is_complete(d / part_folder(name, schedule, part)) for d in folders)
         finished, resume = finished + done, resume + len(folders) - done
     found = finished + resume + other
     if not found:
@@ -193,7 +193,7 @@ def _write_missing(folder: Path, files: dict[str, bytes]) -> None:
             atomic_write_bytes(path, data)
 
 
-def _complete(folder: Path) -> bool:
+def is_complete(folder: Path) -> bool:
     """Whether `folder` holds a finished run (a missing or unreadable config.json: not finished)."""
     from .train import read_run_config
 
@@ -267,7 +267,7 @@ def run_study_ray(name: str, out: str | os.PathLike, parts=None, progress: bool 
 def _study_on_ray(name, out: Path, configs: dict, progress, command, eval_episodes, schedule, seeds, episodes,
                   checkpoint_every, chunk_seeds, address) -> dict:
     """`run_study_ray` into OUT, whose lock the caller holds."""
-    todo = [part for part in configs if not _complete(out / part_folder(name, schedule, part))]
+    todo = [part for part in configs if not is_complete(out / part_folder(name, schedule, part))]
     if todo:
         found = earlier_run(out, name, schedule, todo, configs)
         if found:  # first, before Ray's own lines
@@ -330,16 +330,6 @@ def merge_part(out: Path, name: str, schedule, part: str, config, roots, command
             folder.rmdir()
 
 
-def is_complete(folder: Path) -> bool:
-    """Whether `folder` holds a finished run (a missing or unreadable config.json: not finished)."""
-    return _complete(Path(folder))
-
-
-def chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:
-    """The local command that makes the same chunk (a record of what each chunk's run was)."""
-    return _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes)
-
-
 def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes, schedule, episodes,
                 checkpoint_every, chunk_seeds):
     from tqdm.auto import tqdm
@@ -353,13 +343,13 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
         for chunk, root in chunk_roots(out, name, schedule, part, configs[part].seeds, size):
             folder = root / part_folder(name, schedule, part)
             folders[part].append(root)
-            if _complete(folder):
+            if is_complete(folder):
                 done_before += len(configs[part].agents()) // len(configs[part].seeds) * len(chunk) \
                     * configs[part].episodes
                 continue  # a finished chunk of an interrupted study
-            chunk_command = _chunk_command(name, part, chunk, root, schedule, episodes, eval_episodes)
+            command_line = chunk_command(name, part, chunk, root, schedule, episodes, eval_episodes)
             ref = run_chunk.remote(name, str(root), part, chunk, schedule, eval_episodes, episodes,
-                                   checkpoint_every, chunk_command, reporter)
+                                   checkpoint_every, command_line, reporter)
             jobs[ref] = folder
     total = sum(len(c.agents()) * c.episodes for p, c in configs.items() if p in todo)
     bar = tqdm(total=total, initial=done_before, desc=f"{name} on Ray x{len(jobs)} chunks", unit="ep",
@@ -389,7 +379,7 @@ def _run_chunks(ray, name, out, todo, configs, progress, command, eval_episodes,
         merge_part(out, name, schedule, part, configs[part], folders[part], command)
 
 
-def _chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:
+def chunk_command(name, part, seeds, root, schedule, episodes, eval_episodes) -> str:
     """The local command that makes the same chunk (a record of what each task ran)."""
     import shlex
 

@@ -260,17 +260,9 @@ def run_study_jobs(name: str, out: str | os.PathLike, parts=None, jobs: int | No
             progress = False  # the parts are done: what follows only reads them back
         elif roots:  # one at a time, here
             for task in tasks:
-                _worker_here(task)
+                if (message := _train_task(task, lambda m: None))[0] == "error":
+                    _raise(message)
         for part in roots:
             merge_part(out, name, schedule, part, configs[part], [root for _, root in roots[part]], command)
         # Every part: trained here one after another (jobs 1), or read back, verified and evaluated.
         return run_parts(name, out, schedule, configs, progress, command, eval_episodes, ())
-
-
-def _worker_here(task: _Task) -> None:
-    """A chunk task in this process (one job at a time)."""
-    from .study import run_study
-
-    run_study(task.name, task.root, [task.part], progress=False, command=task.command,
-              eval_episodes=task.eval_episodes, schedule=task.schedule, seeds=task.seeds, episodes=task.episodes,
-              checkpoint_every=task.checkpoint_every)
