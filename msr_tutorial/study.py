@@ -28,6 +28,15 @@ agent's run depends only on its seed). Every agent is evaluated greedily every
 `LUNAR_EVAL_EVERY` global steps on `LUNAR_EVAL_EPISODES` held-out episodes, and a part
 checkpoints every 250 000 global steps (Box2D runs resume through `envs.replayable`).
 
+`python -m msr_tutorial study confirm` is the confirmatory study preregistered in
+`data/confirm/PREREGISTRATION.md` (committed before any of its runs): the UAV study's six main
+settings under the long schedule on fresh seeds 10–29 (parts `dueling`, `double`, `dqn`), and
+LunarLander DQN without MSR and with η = 5 on seeds 10–19 for 2000 episodes (part `lunar`, the
+window 1001–2000 in which the exploratory study saw MSR's agents hover). Its configs come from the
+same functions as the exploratory studies' (`_uav`, `_lunar`), with only the seeds, the schedule
+and the LunarLander budget changed. The parts are listed longest first, so that `--jobs` keeps
+both cores busy to the end.
+
 `python -m msr_tutorial study maze` is Fig. 6's η sweep (DQN without MSR and with η = 0.5, 1, 2,
 4, 8 on seeds 0–9, 600 episodes) as a study: small enough to try `--engine ray` on (`cluster`).
 
@@ -49,7 +58,8 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
+           "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS",
+           "CONFIRM_LUNAR_EPISODES", "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
            "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
@@ -109,14 +119,29 @@ LUNAR_EVAL_EVERY, LUNAR_EVAL_EPISODES = 50_000, 20
 """The LunarLander study's greedy evaluation during training: every 50000 global steps, 20 held-out episodes."""
 
 
+def _lunar(seeds, eta, baseline: bool, **overrides) -> Config:
+    return Config.for_env("lunar", seeds=tuple(seeds), msr=True, eta=tuple(eta), baseline=baseline,
+                          eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES, **overrides)
+
+
 def _lunar_dqn() -> Config:
-    return Config.for_env("lunar", seeds=tuple(range(10)), msr=True, eta=(5.0, 1.0), baseline=True,
-                          eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES)
+    return _lunar(range(10), (5.0, 1.0), True)
 
 
 def _lunar_sweep() -> Config:
-    return Config.for_env("lunar", seeds=tuple(range(5)), msr=True, eta=(2.0, 10.0),
-                          eval_every=LUNAR_EVAL_EVERY, eval_episodes=LUNAR_EVAL_EPISODES)
+    return _lunar(range(5), (2.0, 10.0), False)
+
+
+CONFIRM_UAV_SEEDS, CONFIRM_LUNAR_SEEDS, CONFIRM_LUNAR_EPISODES = tuple(range(10, 30)), tuple(range(10, 20)), 2000
+"""The confirmatory study's fresh seeds (every earlier study used seeds 0–9) and LunarLander budget."""
+
+
+def _confirm_uav(algo: str) -> Config:
+    return replace(_uav(algo), seeds=CONFIRM_UAV_SEEDS, eps_decay_steps=UAV_SCHEDULES["long"])
+
+
+def _confirm_lunar() -> Config:
+    return _lunar(CONFIRM_LUNAR_SEEDS, (5.0,), True, episodes=CONFIRM_LUNAR_EPISODES)
 
 
 def _maze_sweep() -> Config:
@@ -129,6 +154,7 @@ STUDIES = {
     "uav": {**{algo: (lambda a=algo: _uav(a)) for algo in ALGOS},
             **{f"{algo}_terminal": (lambda a=algo: _uav_terminal(a)) for algo in ALGOS}},
     "lunar": {"dqn": _lunar_dqn, "eta_sweep": _lunar_sweep},
+    "confirm": {"lunar": _confirm_lunar, **{algo: (lambda a=algo: _confirm_uav(a)) for algo in reversed(ALGOS)}},
 }
 """{study: {part: () -> Config}}."""
 

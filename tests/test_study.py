@@ -100,6 +100,17 @@ def test_lunar_study_is_fig_8_and_9():
     assert {**vars(sweep), "seeds": main.seeds, "eta": main.eta, "baseline": True} == vars(main)
 
 
+def test_confirm_study_is_the_exploratory_settings_on_fresh_seeds():
+    parts, uav, lunar = study.study_parts("confirm"), study.study_parts("uav", "long"), study.study_parts("lunar")
+    assert list(parts) == ["lunar", "dueling", "double", "dqn"]  # longest first
+    for algo in ("dqn", "double", "dueling"):
+        assert parts[algo].seeds == tuple(range(10, 30)) and not set(parts[algo].seeds) & set(uav[algo].seeds)
+        assert {**vars(parts[algo]), "seeds": uav[algo].seeds} == vars(uav[algo])  # only the seeds differ
+    main = lunar["dqn"]
+    assert parts["lunar"].seeds == tuple(range(10, 20)) and parts["lunar"].eta == (5.0,) and parts["lunar"].baseline
+    assert {**vars(parts["lunar"]), "seeds": main.seeds, "eta": main.eta, "episodes": 5000} == vars(main)
+
+
 def test_study_overrides_seeds_and_episodes_of_every_part(tmp_path, monkeypatch):
     tiny = {"a": lambda: Config(seeds=(0, 1, 2), episodes=50, learning_starts=20, hidden=(8,)),
             "b": lambda: Config(seeds=(4,), episodes=50, learning_starts=20, hidden=(8,))}
