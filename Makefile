@@ -9,7 +9,7 @@ KERNEL := msr-tutorial
 WHEELHOUSE ?=
 OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
 
-.PHONY: lab test doctor exercises strip-notebooks bench bench-ray bench-study data uav-calibration uav-study lunar-study manifest venv \
+.PHONY: lab test doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
 venv: $(STAMP)
@@ -137,6 +137,10 @@ bench-ray: $(STAMP)
 # What a study costs: small UAV and LunarLander studies one part after another, --jobs 2 and on Ray (README).
 bench-study: $(STAMP)
 	$(PY) bench/study_cost.py
+
+# The notebooks' live training cells and the eta playground in one process against two (jobs=2; README).
+bench-live: $(STAMP)
+	$(PY) bench/live_cells.py
 
 # For a room without internet: every wheel of environment.txt (with their dependencies; setuptools, which
 # the editable install builds with, is pinned there too) for this platform and CPython 3.11, in wheelhouse/

@@ -58,9 +58,8 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS",
-           "CONFIRM_LUNAR_EPISODES", "terminal_gain", "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
-           "merge_study_chunks"]
+           "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS", "CONFIRM_LUNAR_EPISODES", "terminal_gain", "study_parts",
+           "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks", "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is

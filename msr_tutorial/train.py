@@ -341,8 +341,12 @@ def torch_settings(threads: int):
 
 def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool = False,
           callbacks=(), progress: bool = True, command: str | None = None,
-          model_dir: str | os.PathLike | None = None, records_file: str = "records.csv"):
+          model_dir: str | os.PathLike | None = None, records_file: str = "records.csv", jobs: int | None = 1):
     """Train the config's agents in one batch; return the record table (a DataFrame).
+
+    `jobs` > 1 (None: every core) splits the seeds over that many processes (`jobs.SplitTrainer`):
+    the same table, sooner on a machine with idle cores; for a quick look without `out_dir` or
+    `model_dir` (a study's parts run side by side with `study --jobs`).
 
     With `out_dir`: writes `config.json` (with `command`, the line that made it, if given),
     `records.csv` (and with `config.eval_every`, `evals.csv.gz`) at every checkpoint and at the
@@ -361,6 +365,12 @@ def train(config: Config, out_dir: str | os.PathLike | None = None, resume: bool
 
     _check_arguments(config, out_dir, resume, model_dir)
     now = in_force()  # the kernels this run computes with (a clear error for an unknown MSR_KERNELS)
+    if jobs != 1:
+        if out_dir is not None or model_dir is not None:
+            raise ValueError("jobs > 1 trains without a run folder: leave out out_dir and model_dir, or use jobs=1 "
+                             "(a study's parts side by side: python -m msr_tutorial study NAME --jobs N)")
+        from .jobs import SplitTrainer
+        return SplitTrainer(config, jobs).run(callbacks, progress)
     if out_dir is None:
         trainer = Trainer(config)
         table = trainer.run(callbacks, progress)

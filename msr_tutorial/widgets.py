@@ -164,6 +164,10 @@ def curve_selector(table: pd.DataFrame, column: str = "hit_rate", ylabel: str | 
     setting = labels(table)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
+    from .jobs import cores, warm_up
+
+    if cores() > 1:
+        warm_up(1)  # the helper process imports while the student chooses: Train starts both at once
     names = list(setting.unique())
     pick = w.SelectMultiple(options=names, value=tuple(names[:2]), description="settings", rows=len(names))
     return _interactive(lambda settings: draw_selection(ax, table, settings, column, ylabel), fig, settings=pick)
@@ -175,7 +179,7 @@ PLAYGROUND_ETAS = (2.0, 8.0)
 PLAYGROUND_SEEDS = 5
 PLAYGROUND_EPISODES = 400
 """The playground's defaults: η = 2 and 8, seeds 0-4, DQN, 400 episodes (the Fig. 6 sweep has 600;
-at 400, 10 of the 15 agents reach E_c). 15 agents, about 13 s of training on one core here; see
+at 400, 10 of the 15 agents reach E_c). 15 agents, about 8-10 s of training here; see
 `eta_playground`."""
 PLAYGROUND_QUICK = {"etas": (2.0,), "n_seeds": 2, "episodes": 200}
 """The defaults in quick mode (`MSR_QUICK=1`, the tests): 4 agents, about 2 s (the curves start to rise)."""
@@ -273,23 +277,26 @@ def playground_stats(table: pd.DataFrame, threshold: float = 0.8) -> tuple[pd.Da
 
 
 def playground_run(etas, n_seeds: int = PLAYGROUND_SEEDS, algo: str = "dqn", episodes: int = PLAYGROUND_EPISODES,
-                   on_progress=None, every: float = 0.25) -> PlaygroundResult:
+                   on_progress=None, every: float = 0.25, jobs: int | None = None) -> PlaygroundResult:
     """Train the playground's batch (`playground_config`) and compute its E_c table and paired
     differences (`playground_stats`): the work of `eta_playground`, without widgets.
 
     `on_progress(done, total, trainer)`: called while training, when the first episodes end,
     then at most every `every` seconds (after the previous call returned) and at the end, with
-    the episodes recorded so far (all agents together), their total and the `train.Trainer`
+    the episodes recorded so far (all agents together), their total and the trainer
     (`trainer.table()` is the record table so far).
+
+    `jobs` (None: every core): the seeds are split over that many processes (`jobs.SplitTrainer`,
+    the same table as one batch), so a student waits about half as long on two cores.
     """
     import time
 
-    from .train import Trainer
+    from .jobs import SplitTrainer
 
     config = playground_config(etas, n_seeds, algo, episodes)
     every = checks.real(every, "every", 0.0)
     start = time.perf_counter()
-    trainer = Trainer(config)
+    trainer = SplitTrainer(config, jobs)
     total = trainer.n_agents * config.episodes
     last = [-np.inf]
 
@@ -374,13 +381,14 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
     progress bar and their mean hit-rate curves (95 % CI) redrawn while they learn, at most every
     `redraw_every` seconds; then E_c per setting and MSR − baseline paired by seed.
 
-    The defaults (η = 2 and 8, 5 seeds, DQN, `PLAYGROUND_EPISODES` = 400 episodes: 15 agents), as
-    measured on the course machine (2 cores) while a background study kept both busy: the training
-    alone took 12.7-14.5 s of CPU time (the process is single-threaded, so about its wall time on
-    an idle core; 13.2 s wall at load average 3, when it got 97 % of a core; 18-21 s wall at load
-    average 6), the whole press with the live redraws and the tables 14.6-17 s of CPU time (21-25 s
-    wall at load average 6). A redraw takes about 0.13 s, so redraws come at most every
-    `redraw_every` seconds and take at most ~10 % of the time.
+    The defaults (η = 2 and 8, 5 seeds, DQN, `PLAYGROUND_EPISODES` = 400 episodes: 15 agents): a
+    press took 7.9-9.1 s on the course machine (2 cores, quiet), the seeds split over the kernel and
+    one helper process (`jobs.SplitTrainer`; the helper starts when the playground is built, so its
+    imports are done when Train is pressed), and 9.5-10.5 s in the kernel alone (two rounds each).
+    The split gains little at 15 agents (a batch's step costs about the same for 8 agents as for
+    15) and more for larger choices: 40 agents trained in 12.9 s instead of 19.1 s
+    (`bench/live_cells.py` has the figures for every live cell). A redraw takes about 0.13 s, so
+    redraws come at most every `redraw_every` seconds and take at most ~10 % of the time.
 
     Seeds 0..n − 1 are the Fig. 6 sweep's agents: with DQN, 600 episodes (about 20 s) and the
     sweep's η values the playground gives exactly its records, so its E_c values for those seeds.
@@ -424,6 +432,10 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
+    from .jobs import cores, warm_up
+
+    if cores() > 1:
+        warm_up(1)  # the helper process imports while the student chooses: Train starts both at once
 
     def show():
         with plot:

@@ -122,3 +122,91 @@ def test_ctrl_c_stops_every_part_and_keeps_their_checkpoints(tmp_path):
     assert not left
     for ckpt in checkpoints:
         assert ckpt.exists() and json.loads((ckpt.parent / "config.json").read_text())["complete"] is False
+
+
+# --- SplitTrainer: one batch's seeds over this process and helpers (train(config, jobs=2), the playground)
+
+SPLIT = dict(msr=True, eta=(2.0,), baseline=True, episodes=20, eval_every=200, eval_episodes=3)
+
+
+def test_a_split_batch_is_the_one_batch_row_for_row():
+    import pandas as pd
+
+    from msr_tutorial import Config, train
+    from msr_tutorial.train import Trainer
+
+    config = Config.for_env("uav", seeds=(0, 1, 2), **SPLIT)
+    whole = Trainer(config)
+    table = whole.run(progress=False)
+    seen = []
+    split = jobs.SplitTrainer(config, 2)
+    assert split.blocks == [(0, 1), (2,)]
+    result = split.run(callbacks=[lambda s, rows: seen.extend((r["agent"], r["episode"]) for r in rows)],
+                       progress=False)
+    pd.testing.assert_frame_equal(result, table)
+    pd.testing.assert_frame_equal(split.evals(), whole.evals())
+    assert not split.evals().empty and split.done
+    assert sorted(seen) == sorted(zip(table["agent"], table["episode"]))  # every row reaches the callbacks once
+    assert {r["agent"] for r in split.rows if r["seed"] == 2}  # the helper's rows came back
+    pd.testing.assert_frame_equal(train(config, jobs=2, progress=False), table)  # a warm helper: the same again
+
+
+def test_a_split_batch_refuses_a_run_folder_and_bad_jobs(tmp_path):
+    from msr_tutorial import Config, train
+
+    config = Config.for_env("uav", seeds=(0, 1), **SPLIT)
+    for kwargs in ({"out_dir": tmp_path / "run"}, {"model_dir": tmp_path / "models"}):
+        try:
+            train(config, jobs=2, **kwargs)
+        except ValueError as e:
+            assert "jobs > 1 trains without a run folder" in str(e) and "\n" not in str(e)
+        else:
+            raise AssertionError("a run folder with jobs=2 was accepted")
+    try:
+        jobs.SplitTrainer(config, 0)
+    except ValueError as e:
+        assert "jobs" in str(e)
+    else:
+        raise AssertionError("jobs=0 was accepted")
+    assert jobs.SplitTrainer(config, 8).blocks == [(0,), (1,)]  # no more processes than seeds
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_killed_helper_is_one_line_and_an_interrupt_stops_the_helpers():
+    from msr_tutorial import Config
+
+    config = Config.for_env("uav", seeds=(0, 1), msr=True, eta=(2.0,), baseline=True, episodes=300)
+    jobs.warm_up(1)
+    helper = jobs._HELPERS[0][0]
+
+    def kill(split, rows):
+        if helper.is_alive():
+            os.kill(helper.pid, signal.SIGKILL)
+            helper.join()
+
+    try:
+        jobs.SplitTrainer(config, 2).run(callbacks=[kill], progress=False)
+    except ValueError as e:
+        assert "helper process training seeds (1,)" in str(e) and "train again" in str(e) and "\n" not in str(e)
+    else:
+        raise AssertionError("a killed helper went unnoticed")
+    assert not jobs._HELPERS  # not reused
+
+    def interrupt(split, rows):
+        raise KeyboardInterrupt
+
+    try:
+        jobs.SplitTrainer(config, 2).run(callbacks=[interrupt], progress=False)
+    except KeyboardInterrupt:
+        pass
+    assert not jobs._HELPERS  # the helper that trained the other half was stopped, not left training
+
+
+def test_a_script_without_a_main_guard_trains_once(tmp_path):
+    script = tmp_path / "script.py"
+    script.write_text("from msr_tutorial import Config, train\n"
+                      "table = train(Config.for_env('maze', seeds=(0, 1), episodes=5), jobs=2, progress=False)\n"
+                      "print('trained', len(table))\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n").count("trained 10") == 1 and "leaked" not in done.stderr, done
