@@ -16,6 +16,15 @@ NaN marks a censored value (never converged). `settings` summarises each setting
 bootstrap CI over seeds, censored count); `paired` compares MSR with its baseline seed by seed
 (mean difference, paired bootstrap CI, exact sign-flip p) and adjusts the p-values with Holm's
 method across the algorithms, one family per metric. All on the environment's raw reward.
+
+**Censoring, one rule for every notebook.** `paired` reports each comparison twice: complete-case
+(a pair with a censored value left out: `n`, `n_censored`, `mean_diff`, …, `p_holm`) and with every
+seed kept (`*_kept` columns, `metrics.censored_comparison`), a censored value counted as later than
+every observed one (`censor_value`: one episode past the budget, or one evaluation past the latest
+greedy E_c). Complete-case answers "among the seeds that converged, how much later?", and drops
+exactly the seeds that argue most for one side; the kept test answers "later or not, seed by seed?".
+
+`confirmatory` is the analysis of `data/confirm/PREREGISTRATION.md`, written before its runs.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import pandas as pd
 from . import checks
 from .metrics import (
     average_reward_by_group,
+    censored_comparison,
     convergence_by_group,
     convergence_steps_by_group,
     greedy_convergence,
@@ -38,8 +48,9 @@ from .metrics import (
 )
 from .records import labels
 
-__all__ = ["METRICS", "LUNAR_METRICS", "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed",
-           "moving_mean", "settings", "paired", "success_at_epsilon", "episode_at_epsilon"]
+__all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
+           "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
+           "success_at_epsilon", "episode_at_epsilon"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -54,6 +65,32 @@ LUNAR_METRICS = {"R_post": "mean return, episodes 4001–5000", "last100": "mean
                  "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
                  "timeout_rate": "timeouts (episodes 4001–5000)", "greedy_solved": "final greedy solved share"}
 """The per-seed LunarLander metrics `lunar_per_seed` computes, with their names in tables."""
+
+
+EPISODE_METRICS = ("E_c", "greedy_E_c", "E_solved")
+"""Convergence metrics counted in episodes: a censored one did not converge within the budget."""
+STEP_METRICS = ("E_c_steps", "greedy_E_c_steps")
+"""Convergence metrics counted in global steps (an agent's step budget is its own: episodes vary)."""
+
+
+def censor_value(metric: str, values, budget: int | None = None, eval_every: int | None = None) -> float:
+    """Where a censored value of `metric` counts in `paired`'s kept test: one unit past the latest
+    value it could have had, so later than every observed one (`values`: all of the comparison's,
+    both settings; NaN for censored):
+
+    - a metric in episodes (`EPISODE_METRICS`): max(`budget`, the largest observed) + 1 episode;
+    - the greedy E_c in steps: the largest observed + `eval_every` (one evaluation later; 1 without it);
+    - the training E_c in steps: the largest observed + 1.
+
+    NaN for any other metric (it has no censored values) or when nothing was observed."""
+    v = np.asarray(pd.to_numeric(pd.Series(list(values)), errors="coerce"), dtype=np.float64)
+    observed = v[np.isfinite(v)]
+    if metric in EPISODE_METRICS:
+        candidates = [*observed, *([float(budget)] if budget else [])]
+        return max(candidates) + 1.0 if candidates else float("nan")
+    if metric not in STEP_METRICS or not observed.size:
+        return float("nan")
+    return float(observed.max()) + (float(eval_every) if metric == "greedy_E_c_steps" and eval_every else 1.0)
 
 
 def moving_mean(records: pd.DataFrame, column: str = "raw_return", window: int = 100) -> pd.Series:
@@ -181,7 +218,8 @@ def settings(per_seed_table: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-def paired(per_seed_tables: dict, base: str | None = None, treated: str | None = None) -> pd.DataFrame:
+def paired(per_seed_tables: dict, base: str | None = None, treated: str | None = None, budget: int | None = None,
+           eval_every: int | None = None) -> pd.DataFrame:
     """MSR − baseline, paired by seed, for each algorithm and metric, with Holm-adjusted p-values.
 
     `per_seed_tables`: {algorithm name: `per_seed` table holding two settings or more}; `base`
@@ -189,7 +227,10 @@ def paired(per_seed_tables: dict, base: str | None = None, treated: str | None =
     each table's first and second setting). Returns rows
     (algorithm, metric) with columns n (pairs with both values), n_censored (pairs left out
     because one is censored), mean_diff, ci_low, ci_high, p (exact sign-flip) and p_holm (Holm
-    across the algorithms, per metric).
+    across the algorithms, per metric): the complete-case analysis; and the same with every pair
+    kept, a censored value counted at `censor_value` (`budget`: the episodes each agent trained;
+    `eval_every`: the greedy evaluations' interval): n_kept (all pairs), mean_diff_kept,
+    ci_low_kept, ci_high_kept, p_kept, p_holm_kept. Where nothing is censored the two agree.
     """
     rows = {}
     for algo, table in per_seed_tables.items():
@@ -204,18 +245,23 @@ def paired(per_seed_tables: dict, base: str | None = None, treated: str | None =
             result = paired_comparison(x, y)
             both = x.index.intersection(y.index)
             result["n_censored"] = int(len(both) - result["n"])
+            at = censor_value(metric, [*x.loc[both], *y.loc[both]], budget, eval_every)
+            kept = censored_comparison(x, y, at) if np.isfinite(at) else paired_comparison(x, y)
+            result.update({f"{k}_kept": kept[k] for k in ("n", "mean_diff", "ci_low", "ci_high", "p")})
             rows[(algo, metric)] = result
     out = pd.DataFrame.from_dict(rows, orient="index")
     out.index = pd.MultiIndex.from_tuples(out.index, names=["algorithm", "metric"])
-    out["p_holm"] = np.nan
-    for metric in out.index.unique("metric"):
-        mask = out.index.get_level_values("metric") == metric
-        p = out.loc[mask, "p"].to_numpy()
-        ok = np.isfinite(p)
-        adjusted = np.full(p.shape, np.nan)
-        adjusted[ok] = holm(p[ok])
-        out.loc[mask, "p_holm"] = adjusted
-    return out[["n", "n_censored", "mean_diff", "ci_low", "ci_high", "p", "p_holm"]]
+    for column in ("p", "p_kept"):
+        out[column.replace("p", "p_holm", 1)] = np.nan
+        for metric in out.index.unique("metric"):
+            mask = out.index.get_level_values("metric") == metric
+            p = out.loc[mask, column].to_numpy()
+            ok = np.isfinite(p)
+            adjusted = np.full(p.shape, np.nan)
+            adjusted[ok] = holm(p[ok])
+            out.loc[mask, column.replace("p", "p_holm", 1)] = adjusted
+    return out[["n", "n_censored", "mean_diff", "ci_low", "ci_high", "p", "p_holm",
+                "n_kept", "mean_diff_kept", "ci_low_kept", "ci_high_kept", "p_kept", "p_holm_kept"]]
 
 
 def success_at_epsilon(paths, epsilons, episodes: int = 100) -> pd.DataFrame:
@@ -250,3 +296,69 @@ def episode_at_epsilon(records: pd.DataFrame, epsilon: float) -> pd.Series:
 
     key = [labels(records).rename("setting"), records["seed"]]
     return records.groupby(key, sort=False)[["epsilon", "episode"]].apply(first).rename("episode_at_epsilon")
+
+
+def _verdict(p: float, diff: float) -> str:
+    """The preregistration's rule: replicated (p < 0.05, MSR later / more), contradicted (p < 0.05,
+    the other way), or not replicated."""
+    if not (np.isfinite(p) and p < 0.05):
+        return "not replicated"
+    return "replicated" if diff > 0 else "contradicted"
+
+
+def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
+    """The preregistered analysis of the confirmatory study (`data/confirm/PREREGISTRATION.md`,
+    `python -m msr_tutorial study confirm`), one row per hypothesis:
+
+    - H1–H3 (parts `dqn`, `double`, `dueling`): greedy E_c in global steps, MSR − baseline paired
+      by seed over all seeds, a censored agent counted one evaluation after the latest observed
+      greedy E_c of its part (`censor_value`); exact sign-flip p, Holm across the three; beside it
+      the complete-case analysis (`*_complete`: pairs with a censored value left out);
+    - H4 (part `lunar`): the share of episodes 1001–2000 that ran to the 1000-step limit, η = 5 −
+      no MSR, paired by seed; exact sign-flip p, a family of its own (`p_holm` = `p`).
+
+    Columns: hypothesis, part, metric, n (pairs), censored_base, censored_msr (agents), mean_diff,
+    ci_low, ci_high (paired bootstrap 95 %), p, p_holm, verdict (replicated / contradicted / not
+    replicated, by the preregistered rule on p_holm and the sign), and for H1–H3 n_complete,
+    mean_diff_complete, p_complete, p_holm_complete.
+    """
+    from .dqn import ALGOS
+    from .study import UAV_EVAL_EVERY
+
+    folder = Path(folder)
+    tables, labels_of = {}, {}
+    for algo in ALGOS:
+        part = read_part(folder / algo)
+        table = per_seed(part["records"], part["evals"])[["greedy_E_c_steps"]]
+        names = list(table.index.unique("setting"))
+        base = [s for s in names if " + MSR " not in s]
+        treated = [s for s in names if s not in base]
+        if len(base) != 1 or len(treated) != 1:
+            raise ValueError(f"{folder / algo} must hold one setting without MSR and one with, got {names}")
+        tables[algo], labels_of[algo] = table, (base[0], treated[0])
+    stats = paired(tables, base={a: b for a, (b, _) in labels_of.items()},
+                   treated={a: t for a, (_, t) in labels_of.items()}, eval_every=UAV_EVAL_EVERY)
+    rows = []
+    for hypothesis, algo in zip(("H1", "H2", "H3"), ALGOS):
+        s = stats.loc[(algo, "greedy_E_c_steps")]
+        values = tables[algo]["greedy_E_c_steps"]
+        base, treated = labels_of[algo]
+        rows.append({"hypothesis": hypothesis, "part": algo, "metric": "greedy E_c (global steps)",
+                     "n": int(s["n_kept"]), "censored_base": int(values.loc[base].isna().sum()),
+                     "censored_msr": int(values.loc[treated].isna().sum()), "mean_diff": s["mean_diff_kept"],
+                     "ci_low": s["ci_low_kept"], "ci_high": s["ci_high_kept"], "p": s["p_kept"],
+                     "p_holm": s["p_holm_kept"], "verdict": _verdict(s["p_holm_kept"], s["mean_diff_kept"]),
+                     "n_complete": int(s["n"]), "mean_diff_complete": s["mean_diff"], "p_complete": s["p"],
+                     "p_holm_complete": s["p_holm"]})
+    records = read_part(folder / "lunar")["records"]
+    rates = timeout_rate_by_group(records, max_steps=1000, start=1000, end=2000)
+    base, treated = "DQN", "DQN + MSR (η=5)"
+    names = list(rates.index.unique("setting"))
+    if base not in names or treated not in names:
+        raise ValueError(f"{folder / 'lunar'} must hold the settings {base!r} and {treated!r}, got {names}")
+    h4 = paired_comparison(rates.loc[base], rates.loc[treated])
+    rows.append({"hypothesis": "H4", "part": "lunar", "metric": "hovering share, episodes 1001–2000",
+                 "n": h4["n"], "censored_base": 0, "censored_msr": 0, "mean_diff": h4["mean_diff"],
+                 "ci_low": h4["ci_low"], "ci_high": h4["ci_high"], "p": h4["p"], "p_holm": h4["p"],
+                 "verdict": _verdict(h4["p"], h4["mean_diff"])})
+    return pd.DataFrame(rows).set_index("hypothesis")

@@ -26,7 +26,7 @@ from .records import labels
 
 __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
            "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
-           "sign_flip_p", "holm", "paired_comparison", "greedy_convergence"]
+           "sign_flip_p", "holm", "paired_comparison", "censored_comparison", "greedy_convergence"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
@@ -234,6 +234,27 @@ def paired_comparison(base, treated, n_boot: int = 10_000, level: float = 0.95, 
     low, high = paired_ci(base, treated, n_boot, level, seed) if ok.sum() > 1 else (float("nan"), float("nan"))
     return {"n": int(ok.sum()), "mean_diff": float(diff.mean()) if diff.size else float("nan"),
             "ci_low": low, "ci_high": high, "p": sign_flip_p(diff)}
+
+
+def censored_comparison(base, treated, censor_at: float, n_boot: int = 10_000, level: float = 0.95,
+                        seed: int = 0) -> dict:
+    """MSR − baseline paired by seed over *every* seed both were run on, a censored value (NaN,
+    None: never converged) counted as `censor_at`, later than every observed one: a censored agent
+    loses its pair to a converged one, and two censored agents tie (difference 0). {n (pairs),
+    n_censored (censored agents, both settings), mean_diff, ci_low, ci_high, p}: the paired
+    bootstrap CI and the exact sign-flip p of those differences. With nothing censored it is
+    `paired_comparison`. (`analysis.censor_value` says where a study's metric puts `censor_at`.)"""
+    a, b = _paired(base, treated)
+    censor_at = checks.real(censor_at, "censor_at")
+    finite = np.concatenate([a[np.isfinite(a)], b[np.isfinite(b)]])
+    if finite.size and censor_at <= finite.max():
+        raise ValueError(f"censor_at must be later than every observed value ({finite.max():g}), got {censor_at:g}")
+    n_censored = int(np.isnan(a).sum() + np.isnan(b).sum())
+    a, b = np.where(np.isnan(a), censor_at, a), np.where(np.isnan(b), censor_at, b)
+    nan = float("nan")
+    low, high = paired_ci(pd.Series(a), pd.Series(b), n_boot, level, seed) if a.size > 1 else (nan, nan)
+    return {"n": int(a.size), "n_censored": n_censored, "mean_diff": float((b - a).mean()) if a.size else float("nan"),
+            "ci_low": low, "ci_high": high, "p": sign_flip_p(b - a)}
 
 
 def greedy_convergence(evals: pd.DataFrame, threshold: float = 0.8, consecutive: int = 2) -> pd.DataFrame:

@@ -134,3 +134,58 @@ def test_paired_names_the_settings_per_algorithm():
     assert paired({"x": table}).loc[("x", "E_c"), "mean_diff"] == 1  # the first two settings
     with pytest.raises(ValueError, match="cannot pair 'A' with 'B'"):
         paired({"x": table}, treated="B")
+
+
+def test_the_kept_test_counts_a_censored_seed_as_later_than_every_observed_one():
+    from msr_tutorial.analysis import censor_value
+    from msr_tutorial.metrics import censored_comparison
+
+    base = np.arange(10.0) + 1000
+    treated = base + 50
+    treated[[2, 7]] = np.nan  # never converged within the 5000 episodes
+    out = paired({"x": per_seed_table(base, treated)}, budget=5000).loc[("x", "E_c")]
+    assert out["n"] == 8 and out["n_kept"] == 10
+    kept = np.where(np.isnan(treated), 5001.0, treated) - base  # censored at budget + 1
+    assert out["mean_diff_kept"] == pytest.approx(kept.mean()) and out["p_kept"] == pytest.approx(2 / 1024)
+    assert out["p_holm_kept"] == out["p_kept"]  # one algorithm: nothing to adjust
+    # both censored: a tie; no budget: one past the latest value observed
+    assert censored_comparison(pd.Series([np.nan, 1.0]), pd.Series([np.nan, 3.0]), 4.0)["mean_diff"] == 1.0
+    assert censor_value("E_c", [10.0, np.nan, 30.0]) == 31.0 and censor_value("E_c", [10.0], budget=5000) == 5001.0
+    assert censor_value("greedy_E_c_steps", [2500.0, 7500.0], eval_every=2500) == 10000.0
+    assert np.isnan(censor_value("R_a", [0.1, 0.2]))
+    with pytest.raises(ValueError, match="censor_at must be later than every observed value"):
+        censored_comparison(pd.Series([1.0, 5.0]), pd.Series([np.nan, 2.0]), 4.0)
+
+
+def test_the_kept_test_on_lunarlander_is_the_audit_number():
+    """The audit's example: η = 1's 'reached 200 later' (+561, p = 0.031) drops DQN's seed 7, which
+    never did; counted as censored at 5001 it is +188, p = 0.70."""
+    main = read_part("data/lunar_study/dqn")
+    table = lunar_per_seed(main["records"])[["E_solved"]]
+    one = table.loc[["DQN", "DQN + MSR (η=1)"]]
+    out = paired({"η = 1": one}, base="DQN", treated="DQN + MSR (η=1)", budget=5000).loc[("η = 1", "E_solved")]
+    assert (out["n"], out["n_censored"], out["n_kept"]) == (9, 1, 10)
+    assert out["mean_diff"] == pytest.approx(560.667, abs=1e-3) and out["p"] == pytest.approx(0.031, abs=1e-3)
+    assert out["mean_diff_kept"] == pytest.approx(188.3) and out["p_kept"] == pytest.approx(0.703, abs=1e-3)
+
+
+def test_the_preregistered_analysis_runs_on_the_exploratory_studies(tmp_path):
+    """A dry run of `confirmatory` on the studies the hypotheses came from (seeds 0-9): the
+    pipeline, not the confirmation. Its numbers are `paired`'s (nothing was censored there)."""
+    from pathlib import Path
+
+    from msr_tutorial.analysis import confirmatory
+
+    for part, source in [("dqn", "uav_study/long/dqn"), ("double", "uav_study/long/double"),
+                         ("dueling", "uav_study/long/dueling"), ("lunar", "lunar_study/dqn")]:
+        (tmp_path / part).symlink_to(Path("data", source).resolve())
+    out = confirmatory(tmp_path)
+    assert list(out.index) == ["H1", "H2", "H3", "H4"]
+    assert list(out["mean_diff"].round(0)[:3]) == [27250, 32500, 14250] and out.loc["H4", "n"] == 10
+    assert list(out["p_holm"].round(3)) == [0.047, 0.023, 0.047, 0.002]
+    assert (out["verdict"] == "replicated").all()
+    assert (out["mean_diff_complete"][:3] == out["mean_diff"][:3]).all()  # nothing censored there
+    (tmp_path / "lunar").unlink()
+    (tmp_path / "lunar").symlink_to(Path("data/lunar_study/eta_sweep").resolve())
+    with pytest.raises(ValueError, match="must hold the settings 'DQN' and 'DQN \\+ MSR \\(η=5\\)'"):
+        confirmatory(tmp_path)
