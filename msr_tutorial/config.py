@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import checks
-from .dqn import ALGOS, UPDATES
+from .dqn import ALGOS, OPTIMIZERS, UPDATES
 from .envs import ENV_IDS
 
 __all__ = ["Config", "PRESETS", "agent_name", "field_docs"]
@@ -51,7 +51,8 @@ class Config:
     gamma: float = 0.9
     """discount γ (paper: 0.9 maze/UAV, 0.99 LunarLander)"""
     lr: float = 3e-3
-    """Adam learning rate, in (0, 1) (paper: 1e-4 for UAV and LunarLander; the maze's is not given)"""
+    """the optimizer's learning rate, in (0, 1) (paper, Adam: 1e-4 for UAV and LunarLander; the maze's is
+    not given)"""
     batch_size: int = 32
     """minibatch size per agent and gradient step (paper: 32)"""
     buffer_size: int = 50_000
@@ -76,6 +77,9 @@ class Config:
     """clip each agent's gradient norm to this; None: no clipping"""
     fused_adam: bool = True
     """torch's fused Adam kernel (fast); off: its foreach kernel (rounds differently in the last bit)"""
+    optimizer: str = "adam"
+    """adam (the paper's) or sgd (plain gradient descent θ ← θ − lr·∇, no momentum: unlike Adam it is
+    not invariant to the scale of the rewards; the mechanism study's control)"""
     update: str = "fast"
     """fast: the hand-written backward and one Adam over all weights (the default); autograd: the
     readable `DQN.loss` + `loss.sum().backward()` + `torch.optim.Adam` (the same table bit for bit)"""
@@ -111,6 +115,7 @@ class Config:
         checks.choice(self.algo, "algo", ALGOS)
         checks.choice(self.loss, "loss", ("mse", "huber"))
         checks.choice(self.update, "update", UPDATES)
+        checks.choice(self.optimizer, "optimizer", OPTIMIZERS)
         # Each check returns the value in its plain Python type, kept: a numpy int32 that passes here
         # would otherwise fail later (config.json cannot hold it).
         for name in ("msr", "baseline", "fused_adam"):

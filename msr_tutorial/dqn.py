@@ -1,9 +1,9 @@
 """The DQN family for N agents in lockstep: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6).
 
 One `DQN` object holds all agents' online and target networks (weights [n_agents, ...], all in
-one flat tensor) and a single Adam optimizer. Adam works elementwise, so one optimizer over
-the stacked weights is N independent optimizers; each agent's gradient is the gradient of its
-own loss.
+one flat tensor) and a single Adam optimizer (or plain SGD, `optimizer="sgd"`). Both work
+elementwise, so one optimizer over the stacked weights is N independent optimizers; each agent's
+gradient is the gradient of its own loss.
 
 Two ways to take a gradient step, with the same result:
 - `update="autograd"`: `DQN.loss(batch)` is the per-agent TD loss, written as you would write it
@@ -29,12 +29,15 @@ from . import checks
 from .networks import QNetwork
 from .replay import Batch
 
-__all__ = ["ALGOS", "UPDATES", "Adam", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "UPDATES", "OPTIMIZERS", "Adam", "SGD", "DQN", "linear_epsilon", "td_target"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
 UPDATES = ("fast", "autograd")
 """How `DQN.update` takes its gradient step: hand-written backward + fused Adam, or autograd."""
+OPTIMIZERS = ("adam", "sgd")
+"""The optimizers: Adam (the paper's), or plain SGD (no momentum), whose step scales with the
+gradient, so with the rewards, where Adam's does not."""
 
 
 def linear_epsilon(step: int, start: float, end: float, decay_steps: int) -> float:
@@ -94,6 +97,24 @@ class Adam:
             getattr(self, name).copy_(state[name])
 
 
+class SGD:
+    """Plain gradient descent, θ ← θ − lr·∇ (no momentum, no weight decay), on one flat tensor: the
+    arithmetic of `torch.optim.SGD(foreach=False)` (one `add_` with alpha = −lr), so the fast and the
+    autograd update stay equal bit for bit. It keeps no state."""
+
+    def __init__(self, param: torch.Tensor, grad: torch.Tensor, lr: float):
+        self.param, self.grad, self.lr = param, grad, lr
+
+    def step(self) -> None:
+        self.param.add_(self.grad, alpha=-self.lr)
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+
 class DQN:
     """Online and target Q-networks of N agents, their optimizer and the update step.
 
@@ -102,19 +123,21 @@ class DQN:
         seeds: one int per agent; agent i's initial weights come from its seed alone.
         obs_dim, n_actions: sizes of the env's observation and action spaces.
         hidden: hidden layer widths.
-        lr: Adam learning rate (paper: 1e-4).
+        lr: the optimizer's learning rate (paper, Adam: 1e-4).
         gamma: discount γ.
         loss: "mse" (the paper's squared TD error) or "huber" (smooth L1).
         max_grad_norm: clip each agent's gradient to this global norm; None = no clipping.
         fused_adam: torch's fused Adam kernel (one pass over the weights); False: its foreach
             kernel. Either way both updates give the same numbers.
         update: "fast" or "autograd" (see the module docstring).
+        optimizer: "adam" or "sgd" (`OPTIMIZERS`); with "sgd", `fused_adam` does not apply.
     """
 
     def __init__(self, algo: str, seeds, obs_dim: int, n_actions: int, hidden=(64, 64), lr: float = 1e-4,
                  gamma: float = 0.9, loss: str = "mse", max_grad_norm: float | None = None,
-                 fused_adam: bool = True, update: str = "fast"):
+                 fused_adam: bool = True, update: str = "fast", optimizer: str = "adam"):
         checks.choice(algo, "algo", ALGOS)
+        checks.choice(optimizer, "optimizer", OPTIMIZERS)
         checks.choice(loss, "loss", ("mse", "huber"))
         checks.choice(update, "update", UPDATES)
         rngs = [np.random.default_rng(np.random.SeedSequence([int(s), 0x5EED])) for s in seeds]
@@ -126,8 +149,12 @@ class DQN:
         # A Parameter over the same memory as the online network's weights, for `loss`: what
         # autograd differentiates and Adam steps is what the network computes with.
         self.parameters = torch.nn.Parameter(self.q_network.flat)
-        if update == "autograd":
+        if update == "autograd" and optimizer == "sgd":
+            self.optimizer = torch.optim.SGD([self.parameters], lr=lr, foreach=False)
+        elif update == "autograd":
             self.optimizer = torch.optim.Adam([self.parameters], lr=lr, fused=fused_adam, foreach=not fused_adam)
+        elif optimizer == "sgd":
+            self.optimizer = SGD(self.q_network.flat, self.q_network.grad_flat, lr)
         else:
             self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
 
@@ -136,7 +163,7 @@ class DQN:
         """The learners of a `Config` (algo, network, optimizer, loss) for agents with these seeds."""
         return cls(config.algo, seeds, obs_dim, n_actions, hidden=config.hidden, lr=config.lr,
                    gamma=config.gamma, loss=config.loss, max_grad_norm=config.max_grad_norm,
-                   fused_adam=config.fused_adam, update=config.update)
+                   fused_adam=config.fused_adam, update=config.update, optimizer=config.optimizer)
 
     def greedy_actions(self, obs: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a; θ) per agent: obs [n_agents, obs_dim] → actions [n_agents] int64."""

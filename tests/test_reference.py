@@ -140,6 +140,15 @@ def test_autograd_update_equals_fast_update(algo, fused):
     assert_same_table(native_table(name, update="autograd"), native_table(name))
 
 
+@pytest.mark.parametrize("algo", ALGOS)
+def test_autograd_update_equals_fast_update_under_sgd(algo):
+    """The same under plain SGD (torch.optim.SGD against the flat `dqn.SGD`), and SGD is not Adam."""
+    name = f"reference_{algo}"
+    sgd = native_table(name, optimizer="sgd")
+    assert_same_table(native_table(name, optimizer="sgd", update="autograd"), sgd)
+    assert not np.array_equal(sgd["td_loss"].to_numpy(), native_table(name)["td_loss"].to_numpy(), equal_nan=True)
+
+
 def test_autograd_update_on_the_maze_with_msr():
     assert_same_table(native_table("v1_maze_autograd_ref", update="autograd"), native_table("v1_maze_autograd_ref"))
 

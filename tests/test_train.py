@@ -76,8 +76,9 @@ def test_dueling_agent_depends_on_its_seed_not_on_its_batch():
     assert_tables_equal(alone, select(batch, agent="dueling_s3"))
 
 
-def test_interrupted_run_resumes_to_the_same_table(tmp_path):
-    config = Config(seeds=(0, 1), msr=True, checkpoint_every=100, **QUICK)
+@pytest.mark.parametrize("optimizer", ["adam", "sgd"])
+def test_interrupted_run_resumes_to_the_same_table(tmp_path, optimizer):
+    config = Config(seeds=(0, 1), msr=True, checkpoint_every=100, optimizer=optimizer, **QUICK)
     full = train(config, progress=False)
     half = full["global_step"].max() // 2
     assert half > 100
@@ -95,8 +96,8 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     meta = json.loads((tmp_path / "config.json").read_text())
     assert meta["complete"] and meta["config"]["seeds"] == [0, 1]
     with pytest.raises(ValueError, match="another config"):
-        train(Config(seeds=(0, 1), msr=True, checkpoint_every=100, **{**QUICK, "episodes": 31}), tmp_path,
-              resume=True, progress=False)
+        train(Config(seeds=(0, 1), msr=True, checkpoint_every=100, optimizer=optimizer, **{**QUICK, "episodes": 31}),
+              tmp_path, resume=True, progress=False)
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -105,7 +106,7 @@ def test_interrupted_run_resumes_to_the_same_table(tmp_path):
     ({"seeds": ()}, "seeds"), ({"lr": -1.0}, "lr"), ({"sigma": 0.0}, "sigma"),
     ({"batch_size": 64, "buffer_size": 32}, "batch_size"), ({"buffer_size": 2.5}, "buffer_size"),
     ({"eta": "25"}, "eta"), ({"threads": 0}, "threads"), ({"env_kwargs": [1]}, "env_kwargs"),
-    ({"terminal_scale": 0.0}, "terminal_scale"),
+    ({"terminal_scale": 0.0}, "terminal_scale"), ({"optimizer": "rmsprop"}, "optimizer"),
 ])
 def test_bad_config_names_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=f"^{name} must be"):
