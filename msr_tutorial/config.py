@@ -22,6 +22,8 @@ from .envs import ENV_IDS
 
 __all__ = ["Config", "PRESETS", "agent_name", "field_docs"]
 
+MSR_ON = ("all", "steps", "terminal")
+"""`Config.msr_on`: the transitions MSR may rewrite (the ablation of its terminal and step parts)."""
 MAX_AGENTS = 10_000
 """At most this many agents in one batch (seeds × MSR settings)."""
 MAX_WIDTH = 4096
@@ -86,6 +88,12 @@ class Config:
     terminal_scale: float = 1.0
     """ablation: multiply the stored reward of terminating transitions by this, in (0, 1000] (raw rewards
     unchanged)"""
+    reward_scale: float = 1.0
+    """ablation: multiply every stored reward by this, in (0, 1000] (after MSR and terminal_scale; raw
+    rewards unchanged)"""
+    msr_on: str = "all"
+    """ablation, with msr: the transitions MSR may rewrite: all (Algorithm 1), steps (non-terminating
+    ones only) or terminal (terminating ones only)"""
     env_kwargs: dict = field(default_factory=dict)
     """keyword arguments for the environment's constructor"""
     eval_every: int = 0
@@ -116,6 +124,7 @@ class Config:
         checks.choice(self.loss, "loss", ("mse", "huber"))
         checks.choice(self.update, "update", UPDATES)
         checks.choice(self.optimizer, "optimizer", OPTIMIZERS)
+        checks.choice(self.msr_on, "msr_on", MSR_ON)
         # Each check returns the value in its plain Python type, kept: a numpy int32 that passes here
         # would otherwise fail later (config.json cannot hold it).
         for name in ("msr", "baseline", "fused_adam"):
@@ -145,12 +154,15 @@ class Config:
         # of these networks' weights up to inf within a few updates; σ is a small shift (eq. 9-10), and
         # one >= 1 outweighs the rewards it shifts (up to 1e308 it also overflows); a terminal scale
         # beyond 1000 (MSR's own factor is below π/2) squares past float32's range in the TD loss.
-        for name, high in (("sigma", 1.0), ("lr", 1.0), ("terminal_scale", 1000.0)):
+        for name, high in (("sigma", 1.0), ("lr", 1.0), ("terminal_scale", 1000.0), ("reward_scale", 1000.0)):
             setattr(self, name, checks.real(getattr(self, name), name, 0, high, low_open=True,
-                                            high_open=name != "terminal_scale"))
+                                            high_open=not name.endswith("_scale")))
         if self.baseline and not self.msr:
             raise ValueError("baseline=True (--baseline) adds agents without MSR beside the MSR agents, so it needs "
                              "msr=True (--msr); without MSR every agent is a baseline already: leave baseline out")
+        if self.msr_on != "all" and not self.msr:
+            raise ValueError(f"msr_on={self.msr_on!r} (--msr-on) says which transitions MSR rewrites, so it needs "
+                             f"msr=True (--msr); without MSR leave it at 'all'")
         for name in ("gamma", "eps_start", "eps_end"):
             setattr(self, name, checks.real(getattr(self, name), name, 0, 1))
         if self.max_grad_norm is not None:

@@ -86,8 +86,13 @@ class Trainer:
 
         # 3. MSR (eq. 8-13): the reward to store. The raw reward is untouched and kept for metrics.
         stored, modified = self.msr(reward, done)
+        if c.msr_on != "all":  # the ablation: MSR on non-terminating (steps) or terminating transitions only
+            raw = terminated if c.msr_on == "steps" else ~terminated
+            stored, modified = np.where(raw, reward, stored), modified & ~raw
         if c.terminal_scale != 1.0:  # the ablation: stored terminal rewards scaled instead
             stored = np.where(terminated, stored * c.terminal_scale, stored)
+        if c.reward_scale != 1.0:  # the ablation: every stored reward scaled
+            stored = stored * c.reward_scale
 
         # 4. Store the transition; only `terminated` stops bootstrapping (a time limit does not).
         self.buffer.add(self.obs, actions, reward, stored, next_obs, terminated)

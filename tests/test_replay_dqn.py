@@ -86,6 +86,33 @@ def test_trainer_step_stores_msr_reward_and_terminal_ablation():
             np.testing.assert_array_equal(stored[~term], raw[~term])
 
 
+def test_msr_on_one_kind_of_transition_and_the_reward_scale_ablation():
+    """msr_on="steps" stores MSR's rewards on non-terminating transitions and the raw ones on
+    terminating ones, "terminal" the reverse; reward_scale multiplies whatever is stored."""
+    from msr_tutorial.config import Config
+    from msr_tutorial.train import Trainer
+
+    def buffer(**kwargs):
+        trainer = Trainer(Config.for_env("uav", seeds=(0, 1), learning_starts=10**6, **kwargs))
+        for _ in range(300):
+            trainer.step()
+        b = trainer.buffer
+        return b.raw_reward[:, :300], b.reward[:, :300], b.terminated[:, :300].astype(bool), trainer
+
+    raw, full, term, _ = buffer(msr=True)
+    assert term.any() and (raw[term] != full[term]).any() and (raw[~term] != full[~term]).any()
+    _, steps, _, trainer = buffer(msr=True, msr_on="steps")
+    np.testing.assert_array_equal(steps[term], raw[term])
+    np.testing.assert_array_equal(steps[~term], full[~term])
+    _, terminal, _, _ = buffer(msr=True, msr_on="terminal")
+    np.testing.assert_array_equal(terminal[term], full[term])
+    np.testing.assert_array_equal(terminal[~term], raw[~term])
+    _, scaled, _, _ = buffer(reward_scale=1.55)
+    np.testing.assert_allclose(scaled, raw.astype(np.float64) * 1.55, rtol=1e-6)  # raw: rounded to float32 here
+    with pytest.raises(ValueError, match="msr_on='steps' .* needs msr=True"):
+        Config(msr_on="steps")
+
+
 def test_td_targets_dqn_and_double():
     r = torch.tensor([[1.0, 1.0]])
     term = torch.tensor([[0.0, 1.0]])
