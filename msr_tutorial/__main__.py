@@ -125,8 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Run a named study: each part is a resumable training batch in OUT/<part>/.")
     st.add_argument("name", help="the study: maze (Fig. 6: DQN without MSR and with η = 0.5-8, 10 seeds), uav "
                                  "(Table 1: DQN, Double, Dueling, each ± MSR η=2, 10 seeds, and the terminal-scaling "
-                                 "ablation) lunar (Fig. 8-9: DQN, MSR η = 5 and 1 on 10 seeds; η = 2, 10 on 5) or "
-                                 "confirm (the preregistered confirmation, data/confirm/PREREGISTRATION.md)")
+                                 "ablation) lunar (Fig. 8-9: DQN, MSR η = 5 and 1 on 10 seeds; η = 2, 10 on 5), "
+                                 "confirm (the preregistered confirmation, data/confirm/PREREGISTRATION.md), "
+                                 "mechanism or uav_eta (data/mechanism/PLAN.md)")
     st.add_argument("--out", default=None, help="output folder (default: data/<name>_study)")
     st.add_argument("--parts", default=None, help="comma-separated parts to run (default: all), e.g. dqn,double")
     st.add_argument("--schedule", default=None,

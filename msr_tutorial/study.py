@@ -37,6 +37,16 @@ same functions as the exploratory studies' (`_uav`, `_lunar`), with only the see
 and the LunarLander budget changed. The parts are listed longest first, so that `--jobs` keeps
 both cores busy to the end.
 
+`python -m msr_tutorial study mechanism` asks why MSR delays greedy convergence (plan:
+`data/mechanism/PLAN.md`, written before its runs): DQN on the UAV task, short schedule, fresh seeds
+30–39, 2000 episodes, with MSR η = 2, terminal rewards ×1.55 and *all* rewards ×1.55 against the
+baseline, under Adam at lr 1e-4 (the study's), Adam at lr 1.55e-4, and plain SGD at a learning rate
+chosen on the baseline alone (parts `sgd_lr_*`, by the plan's rule: `MECHANISM_SGD_LR`). Adam is
+invariant to the scale of the loss, SGD is not: if the reward-scale arms act like a learning-rate
+change under Adam, the scale is the mechanism. `study uav_eta` is the η sweep and the step/terminal
+decomposition on the same seeds (DQN and Dueling; DQN's baseline and η = 2 are the mechanism
+study's `adam_msr` agents).
+
 `python -m msr_tutorial study maze` is Fig. 6's η sweep (DQN without MSR and with η = 0.5, 1, 2,
 4, 8 on seeds 0–9, 600 episodes) as a study: small enough to try `--engine ray` on (`cluster`).
 
@@ -58,8 +68,10 @@ from .dqn import ALGOS
 from .train import train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
-           "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS", "CONFIRM_LUNAR_EPISODES", "terminal_gain", "study_parts",
-           "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks", "merge_study_chunks"]
+           "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS", "CONFIRM_LUNAR_EPISODES", "MECHANISM_SEEDS",
+           "MECHANISM_EPISODES", "MECHANISM_GAIN", "MECHANISM_SGD_LRS", "MECHANISM_SGD_LR", "terminal_gain",
+           "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
+           "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
@@ -148,12 +160,54 @@ def _maze_sweep() -> Config:
                   baseline=True, episodes=600)
 
 
+MECHANISM_SEEDS, MECHANISM_EPISODES, MECHANISM_GAIN = tuple(range(30, 40)), 2000, UAV_TERMINAL_GAIN
+"""The mechanism study's and the UAV η sweep's seeds (no earlier study used 30–39), episodes, and
+the reward factor of its scaling arms (MSR's typical factor on the terminal rewards)."""
+MECHANISM_SGD_LRS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
+"""The candidate SGD learning rates, each a baseline-only part `sgd_lr_<lr>` (`data/mechanism/PLAN.md`)."""
+MECHANISM_SGD_LR = None
+"""The SGD learning rate chosen from the `sgd_lr_*` parts by the plan's rule (None: not yet chosen,
+so the study has no SGD arms yet)."""
+
+
+def _mechanism(algo: str = "dqn", **overrides) -> Config:
+    """The short-schedule UAV config of the mechanism study and the η sweep (seeds 30–39, 2000 episodes)."""
+    return replace(_uav(algo), **{"seeds": MECHANISM_SEEDS, "episodes": MECHANISM_EPISODES, "msr": False,
+                                  "baseline": False, **overrides})
+
+
+def _mechanism_parts() -> dict:
+    optimizers = {"adam": {}, "adam_lr155": {"lr": 1e-4 * MECHANISM_GAIN}}
+    if MECHANISM_SGD_LR is not None:
+        optimizers["sgd"] = {"optimizer": "sgd", "lr": MECHANISM_SGD_LR}
+    parts = {}
+    for name, opt in optimizers.items():
+        parts[f"{name}_msr"] = lambda o=opt: _mechanism(msr=True, eta=(2.0,), baseline=True, **o)
+        parts[f"{name}_terminal"] = lambda o=opt: _mechanism(terminal_scale=MECHANISM_GAIN, **o)
+        parts[f"{name}_scaled"] = lambda o=opt: _mechanism(reward_scale=MECHANISM_GAIN, **o)
+    for lr in MECHANISM_SGD_LRS:
+        parts[f"sgd_lr_{lr:g}"] = lambda lr=lr: _mechanism(optimizer="sgd", lr=lr)
+    return parts
+
+
+def _uav_eta_parts() -> dict:
+    parts = {}
+    for algo in ("dueling", "dqn"):  # the larger network first
+        etas = (0.5, 1.0, 5.0, 10.0) if algo == "dqn" else (0.5, 1.0, 2.0, 5.0, 10.0)  # DQN's 2: `adam_msr`
+        parts[f"{algo}_eta"] = lambda a=algo, e=etas: _mechanism(a, msr=True, eta=e, baseline=a != "dqn")
+        for where in ("steps", "terminal"):
+            parts[f"{algo}_{where}_only"] = lambda a=algo, w=where: _mechanism(a, msr=True, eta=(2.0,), msr_on=w)
+    return parts
+
+
 STUDIES = {
     "maze": {"eta_sweep": _maze_sweep},
     "uav": {**{algo: (lambda a=algo: _uav(a)) for algo in ALGOS},
             **{f"{algo}_terminal": (lambda a=algo: _uav_terminal(a)) for algo in ALGOS}},
     "lunar": {"dqn": _lunar_dqn, "eta_sweep": _lunar_sweep},
     "confirm": {"lunar": _confirm_lunar, **{algo: (lambda a=algo: _confirm_uav(a)) for algo in reversed(ALGOS)}},
+    "mechanism": _mechanism_parts(),
+    "uav_eta": _uav_eta_parts(),
 }
 """{study: {part: () -> Config}}."""
 

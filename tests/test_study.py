@@ -111,6 +111,23 @@ def test_confirm_study_is_the_exploratory_settings_on_fresh_seeds():
     assert {**vars(parts["lunar"]), "seeds": main.seeds, "eta": main.eta, "episodes": 5000} == vars(main)
 
 
+def test_mechanism_and_uav_eta_studies_are_the_short_uav_study_on_fresh_seeds():
+    short = study.study_parts("uav", "short")["dqn"]
+    mechanism, sweep = study.study_parts("mechanism"), study.study_parts("uav_eta")
+    plain = {**vars(short), "seeds": tuple(range(30, 40)), "episodes": 2000, "msr": False, "baseline": False}
+    assert {**vars(mechanism["adam_msr"]), "msr": False, "baseline": False} == plain
+    assert vars(mechanism["adam_scaled"]) == {**plain, "reward_scale": 1.55}
+    assert vars(mechanism["adam_terminal"]) == {**plain, "terminal_scale": 1.55}
+    assert vars(mechanism["adam_lr155_scaled"]) == {**plain, "reward_scale": 1.55, "lr": 1.55e-4}
+    assert vars(mechanism["sgd_lr_0.01"]) == {**plain, "optimizer": "sgd", "lr": 0.01}
+    assert ("sgd_msr" in mechanism) == (study.MECHANISM_SGD_LR is not None)  # the SGD arms wait for the rule
+    assert vars(sweep["dqn_steps_only"]) == {**plain, "msr": True, "eta": (2.0,), "msr_on": "steps"}
+    assert sweep["dqn_eta"].eta == (0.5, 1.0, 5.0, 10.0) and not sweep["dqn_eta"].baseline  # 2 and 0: adam_msr's
+    assert sweep["dueling_eta"].baseline and sweep["dueling_eta"].algo == "dueling"
+    no_overlap = set(mechanism["adam_msr"].seeds) & (set(range(10)) | set(study.CONFIRM_UAV_SEEDS))
+    assert not no_overlap
+
+
 def test_study_overrides_seeds_and_episodes_of_every_part(tmp_path, monkeypatch):
     tiny = {"a": lambda: Config(seeds=(0, 1, 2), episodes=50, learning_starts=20, hidden=(8,)),
             "b": lambda: Config(seeds=(4,), episodes=50, learning_starts=20, hidden=(8,))}
