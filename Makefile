@@ -9,7 +9,7 @@ KERNEL := msr-tutorial
 WHEELHOUSE ?=
 OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
 
-.PHONY: lab test doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
+.PHONY: lab test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
 venv: $(STAMP)
@@ -31,9 +31,16 @@ doctor: $(STAMP)
 	$(PY) -m msr_tutorial doctor
 
 # Unit tests, then every notebook top to bottom in quick mode (nbval, lax: only cells marked
-# NBVAL_CHECK_OUTPUT are compared).
+# NBVAL_CHECK_OUTPUT are compared), on every core (pytest-xdist; tests/conftest.py says what runs
+# beside what). TEST_JOBS=1 runs them one after another.
+TEST_JOBS ?= auto
 test: $(STAMP)
-	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) tests notebooks
+	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup --nbval-lax \
+		--nbval-kernel-name $(KERNEL) tests notebooks
+
+# The fast tier, for contributors between commits: no slow, browser, Ray or notebook tests.
+check: $(STAMP)
+	MSR_QUICK=1 $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup -m "not slow and not browser and not ray and not notebook" tests
 
 # Before committing a notebook: remove the saved widget state and the outputs that only make sense live
 # (they point at the last session's ports; msr_tutorial/nbclean.py says what exactly; a test checks).

@@ -2,7 +2,7 @@
 training cell of the notebooks (its full-mode config) and the η playground's default batch, trained
 in this process (`Trainer`, as a notebook kernel does without `jobs`) and with `SplitTrainer(config,
 jobs=2)` (half the seeds in a helper process), the helper cold (started for the timing, its imports
-of about 4 s included, as on a kernel's first run) and warm (started by `jobs.warm_up` a while
+of about 4 s included, as on a kernel's first run) and warm (started by `split.warm_up` a while
 before). This process's imports are paid before (a kernel has them). Rounds alternate the ways;
 each way's best is reported, and the tables are checked to be the same.
 
@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import pandas as pd
 
-from msr_tutorial import Config, jobs
+from msr_tutorial import Config, split
 from msr_tutorial.train import Trainer
 from msr_tutorial.widgets import playground_config
 
@@ -43,11 +43,11 @@ def one_process(config):
 
 
 def two_processes(config, warm: bool):
-    jobs._shut_down()
-    if warm:  # a helper that has done its imports (`jobs.warm_up` a while before): one tiny batch first
-        jobs.SplitTrainer(replace(config, seeds=(0, 1), episodes=1), 2).run(progress=False)
+    split.shut_down()
+    if warm:  # a helper that has done its imports (`split.warm_up` a while before): one tiny batch first
+        split.SplitTrainer(replace(config, seeds=(0, 1), episodes=1), 2).run(progress=False)
     start = time.perf_counter()  # cold: the helper's imports count, as on a kernel's first run
-    table = jobs.SplitTrainer(config, 2).run(progress=False)
+    table = split.SplitTrainer(config, 2).run(progress=False)
     return time.perf_counter() - start, table
 
 

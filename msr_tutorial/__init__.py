@@ -18,7 +18,7 @@ from .config import Config  # noqa: E402
 from .metrics import average_reward, convergence_episode, hit_rate, summarize  # noqa: E402
 from .msr import magnify, msr_reward  # noqa: E402
 from .records import frame, provenance, read_records, select, write_records  # noqa: E402
-from .train import train  # noqa: E402
+from .runs import train  # noqa: E402
 
 __all__ = ["envs", "kernels", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
            "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward", "summarize"]

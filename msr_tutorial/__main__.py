@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .config import PRESETS, Config, field_docs
 from .envs import ENV_IDS
-from .train import train
+from .runs import train
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -367,7 +367,7 @@ def _run(parser, command: str, args: dict, argv) -> int:
             from .doctor import report
             return report()
         if command == "accept":
-            from .train import accept_run
+            from .runs import accept_run
             for folder in args["folders"]:
                 sha = accept_run(folder)
                 print(f"{folder}: accepted " + ", ".join(f"{n} (sha256 {d[:12]}...)" for n, d in sha.items()))

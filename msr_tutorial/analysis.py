@@ -50,7 +50,7 @@ from .records import labels
 
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
-           "success_at_epsilon", "episode_at_epsilon"]
+           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -322,7 +322,7 @@ def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
     replicated, by the preregistered rule on p_holm and the sign), and for H1–H3 n_complete,
     mean_diff_complete, p_complete, p_holm_complete.
     """
-    from .dqn import ALGOS
+    from .config import ALGOS
     from .study import UAV_EVAL_EVERY
 
     folder = Path(folder)
@@ -362,3 +362,33 @@ def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
                  "ci_low": h4["ci_low"], "ci_high": h4["ci_high"], "p": h4["p"], "p_holm": h4["p"],
                  "verdict": _verdict(h4["p"], h4["mean_diff"])})
     return pd.DataFrame(rows).set_index("hypothesis")
+
+
+def sgd_lr_choice(folder: str | os.PathLike = "data/mechanism") -> tuple[pd.DataFrame, float | None]:
+    """The mechanism study's SGD learning rate, by the rule of `data/mechanism/PLAN.md`: among the
+    baseline-only parts `sgd_lr_<lr>` (`study.MECHANISM_SGD_LRS`), the one with the smallest median
+    greedy E_c in global steps (a censored agent counts as never: +inf), leaving out a part that
+    diverged or has no finished run; a tie goes to the smaller rate; None when no median is finite.
+    Returns (a table per candidate: lr, median, n censored, diverged; the chosen rate)."""
+    import json
+
+    from .study import MECHANISM_SGD_LRS
+
+    rows = []
+    for lr in MECHANISM_SGD_LRS:
+        part = Path(folder) / f"sgd_lr_{lr:g}"
+        config = json.loads((part / "config.json").read_text()) if (part / "config.json").is_file() else {}
+        if not config.get("complete"):
+            rows.append({"lr": lr, "median_greedy_E_c_steps": np.nan, "n_censored": np.nan,
+                         "status": "diverged" if config.get("diverged") else "not run"})
+            continue
+        tables = read_part(part)
+        steps = greedy_convergence(tables["evals"])["greedy_ec_step"].to_numpy()
+        rows.append({"lr": lr, "median_greedy_E_c_steps": float(np.median(np.where(np.isnan(steps), np.inf, steps))),
+                     "n_censored": int(np.isnan(steps).sum()), "status": "complete"})
+    table = pd.DataFrame(rows).set_index("lr")
+    finite = table[np.isfinite(table["median_greedy_E_c_steps"])]
+    if finite.empty:
+        return table, None
+    best = finite["median_greedy_E_c_steps"].min()
+    return table, float(min(finite.index[finite["median_greedy_E_c_steps"] == best]))

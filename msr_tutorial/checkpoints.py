@@ -1,7 +1,8 @@
 """Files of a training run besides its tables: resumable checkpoints and one model file per agent.
 
 - `checkpoint.pt` (in a run's out_dir, every `checkpoint_every` steps, removed when the run
-  completes): the whole `Trainer` state, so `train(..., resume=True)` continues exactly. Like the
+  completes): the whole `Trainer` state, so `train(..., resume=True)` continues exactly
+  (`runs.load_checkpoint`: `read_checkpoint`, then `restore` into a fresh Trainer). Like the
   model files it holds only tensors and plain containers and is read weights-only.
 - `<agent>.pt` (`save_models`, `train --save-model DIR`): one agent's Q-network as it was when it
   finished its episodes, with its config and spec; `load_model` reads it back weights-only (plain
@@ -34,7 +35,7 @@ from .dqn import DQN
 from .records import atomic_write_bytes
 
 __all__ = ["MODEL_FORMAT", "CHECKPOINT_FORMAT", "ENVELOPE_FORMAT", "DamagedFile", "write_checked", "read_checked",
-           "save_checkpoint", "load_checkpoint", "save_models", "load_model",
+           "save_checkpoint", "read_checkpoint", "restore", "save_models", "load_model",
            "saved_config", "check_writable"]
 
 MODEL_FORMAT = "msr_tutorial.model/1"
@@ -143,8 +144,9 @@ def saved_config(fields: dict, where: Path) -> dict:
             from None
 
 
-def load_checkpoint(path: Path, config: Config):
-    """The `Trainer` saved at `path`, which must have been made with `config`."""
+def read_checkpoint(path: Path) -> dict:
+    """The state a checkpoint holds (`save_checkpoint`), verified: written by this version, with its
+    config; a clear error naming the file otherwise. (`runs.load_checkpoint` restores a Trainer from it.)"""
     fix = "delete it to start the run afresh (or restore it and its run from a backup)"
     state = read_checked(path, "checkpoint", fix)
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
@@ -152,32 +154,27 @@ def load_checkpoint(path: Path, config: Config):
                          f"with that version, or delete the checkpoint to start afresh")
     if not isinstance(state.get("config"), dict):
         raise ValueError(f"the checkpoint {path} is damaged (it holds no config); {fix}")
-    from .train import check_same_config
+    return state
 
-    check_same_config(state["config"], config, path)
+
+def restore(trainer, state: dict, path: Path):
+    """`trainer` (a fresh `train.Trainer` of the checkpoint's config) with a checkpoint's `state`
+    restored into it; returns it. A state that does not fit is a clear error naming `path`."""
     try:
-        return _restore(state, config)
+        for k in _ARRAYS:
+            setattr(trainer, k, state["trainer"][k].numpy())
+        for k in _PLAIN:
+            setattr(trainer, k, state["trainer"][k])
+        trainer.msr.r_prev = state["msr_r_prev"].numpy()
+        for k in _BUFFER:
+            getattr(trainer.buffer, k)[...] = state["buffer"][k].numpy()
+        trainer.buffer.pos, trainer.buffer.size = state["buffer"]["pos"], state["buffer"]["size"]
+        trainer.env.set_state({"arrays": {k: v.numpy() for k, v in state["env"]["arrays"].items()},
+                               "rngs": state["env"]["rngs"]})
+        trainer.dqn.load_state_dict(state["dqn"])
     except (KeyError, TypeError, AttributeError, RuntimeError, IndexError, ValueError) as e:
-        raise ValueError(f"the checkpoint {path} does not hold a whole trainer ({type(e).__name__}: {e}); "
-                         f"{fix}") from None
-
-
-def _restore(state: dict, config: Config):
-    """A Trainer with `state` (a checkpoint's) restored into it."""
-    from .train import Trainer
-
-    trainer = Trainer(config)
-    for k in _ARRAYS:
-        setattr(trainer, k, state["trainer"][k].numpy())
-    for k in _PLAIN:
-        setattr(trainer, k, state["trainer"][k])
-    trainer.msr.r_prev = state["msr_r_prev"].numpy()
-    for k in _BUFFER:
-        getattr(trainer.buffer, k)[...] = state["buffer"][k].numpy()
-    trainer.buffer.pos, trainer.buffer.size = state["buffer"]["pos"], state["buffer"]["size"]
-    trainer.env.set_state({"arrays": {k: v.numpy() for k, v in state["env"]["arrays"].items()},
-                           "rngs": state["env"]["rngs"]})
-    trainer.dqn.load_state_dict(state["dqn"])
+        raise ValueError(f"the checkpoint {path} does not hold a whole trainer ({type(e).__name__}: {e}); delete it "
+                         f"to start the run afresh (or restore it and its run from a backup)") from None
     trainer.resumed_episodes = int(trainer.episode_count.min())
     return trainer
 

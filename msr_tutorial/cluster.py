@@ -4,7 +4,7 @@ An agent's run depends only on its seed (a test holds this bit for bit), so a st
 exactly into chunks of its seeds that can train anywhere. `run_study_ray` runs each chunk as one
 Ray task (`num_cpus=1`, retried if its worker dies) that trains, checkpoints and evaluates its
 agents with the ordinary `study.run_study` into its own folder, OUT/.chunks/<part>/<seeds>/;
-the driver then merges the chunks (`study.merge_chunks`) into exactly the files a local run
+the driver then merges the chunks (`runs.merge_chunks`) into exactly the files a local run
 writes in OUT/<part>/ and removes the chunk folders. Rerunning the same command skips finished
 parts and chunks, and an interrupted chunk resumes from its checkpoint; its first line says what
 it found in OUT/.chunks/ (`earlier_run`), and it goes on with that split of the seeds. A local
@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from .checks import count
-from .study import merge_chunks, part_configs, part_folder, run_study
+from .runs import merge_chunks
+from .study import part_configs, part_folder, run_study
 
 __all__ = ["run_study_ray", "chunks_of", "check_address", "chunk_roots", "merge_part", "is_complete", "chunk_command"]
 
@@ -195,7 +196,7 @@ def _write_missing(folder: Path, files: dict[str, bytes]) -> None:
 
 def is_complete(folder: Path) -> bool:
     """Whether `folder` holds a finished run (a missing or unreadable config.json: not finished)."""
-    from .train import read_run_config
+    from .runs import read_run_config
 
     try:
         return read_run_config(folder / "config.json")["complete"]
@@ -319,7 +320,7 @@ def chunk_roots(out: Path, name: str, schedule, part: str, seeds, size: int) -> 
 
 
 def merge_part(out: Path, name: str, schedule, part: str, config, roots, command) -> None:
-    """Merge the finished chunks `roots` of `part` into OUT/<part>/ (`study.merge_chunks`, byte for
+    """Merge the finished chunks `roots` of `part` into OUT/<part>/ (`runs.merge_chunks`, byte for
     byte the part run whole), then remove the chunks, and OUT/.chunks/ once it is empty."""
     out = Path(out)
     merge_chunks([root / part_folder(name, schedule, part) for root in roots], out / part_folder(name, schedule, part),

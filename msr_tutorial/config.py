@@ -17,11 +17,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import checks
-from .dqn import ALGOS, OPTIMIZERS, UPDATES
 from .envs import ENV_IDS
 
-__all__ = ["Config", "PRESETS", "agent_name", "field_docs"]
+__all__ = ["Config", "PRESETS", "ALGOS", "UPDATES", "OPTIMIZERS", "MSR_ON", "agent_name", "field_docs"]
 
+ALGOS = ("dqn", "double", "dueling")
+"""Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
+UPDATES = ("fast", "autograd")
+"""How `dqn.DQN.update` takes its gradient step: hand-written backward + fused Adam, or autograd."""
+OPTIMIZERS = ("adam", "sgd")
+"""The optimizers: Adam (the paper's), or plain SGD (no momentum), whose step scales with the
+gradient, so with the rewards, where Adam's does not."""
 MSR_ON = ("all", "steps", "terminal")
 """`Config.msr_on`: the transitions MSR may rewrite (the ablation of its terminal and step parts)."""
 MAX_AGENTS = 10_000

@@ -274,7 +274,7 @@ def _readers() -> dict:
     from msr_tutorial.evaluate import EVAL_COLUMNS, EVALS_COLUMNS
     from msr_tutorial.record import check_recording_file
     from msr_tutorial.records import COLUMNS
-    from msr_tutorial.train import check_digests, read_run_config
+    from msr_tutorial.runs import check_digests, read_run_config
 
     return {"rrd": check_recording_file, "model": load_model, "config": read_run_config, "digests": check_digests,
             "tables": {"records": COLUMNS, "evals": EVALS_COLUMNS, "greedy_eval": EVAL_COLUMNS}}
@@ -453,7 +453,7 @@ def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: i
     except ValueError as e:
         return Check(what, False, str(e).split(" (README")[0], f"unset {kernels.ENV_VAR} or set it to one of "
                      f"{', '.join(kernels.SETTINGS)}")
-    from msr_tutorial.train import read_run_config
+    from msr_tutorial.runs import read_run_config
 
     folder = root / "data" / part
     try:

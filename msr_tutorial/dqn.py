@@ -5,13 +5,12 @@ one flat tensor) and a single Adam optimizer (or plain SGD, `optimizer="sgd"`). 
 elementwise, so one optimizer over the stacked weights is N independent optimizers; each agent's
 gradient is the gradient of its own loss.
 
-Two ways to take a gradient step, with the same result:
-- `update="autograd"`: `DQN.loss(batch)` is the per-agent TD loss, written as you would write it
-  for one network; `loss.sum().backward()` and `torch.optim.Adam` do the rest. Read this one.
-- `update="fast"` (the default): the same loss with its gradient written out by hand
-  (`QNetwork.backward`) and one fused Adam kernel over the flat weights, 2-3× faster for these
-  small networks (see bench/PROFILE.md). Both give the same numbers bit for bit, with the fused
-  Adam kernel or without (tests/test_reference.py).
+This module is the learner as you would write it: `DQN.loss(batch)` is the per-agent TD loss
+(eq. 4-6), written as for one network, and `update` is `loss.sum().backward()` and a
+`torch.optim.Adam` step. That is `update="autograd"`. The default, `update="fast"` (`fast.py`),
+takes the same step with the loss's gradient written out by hand and one fused Adam kernel over
+the flat weights, 2-3× faster for these small networks (bench/PROFILE.md); both give the same
+numbers bit for bit (tests/test_reference.py).
 
 The networks' own weight tensors never require grad (the autograd update's Parameter is a second
 tensor over the same memory), so acting and the fast update build no graph without any
@@ -23,21 +22,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.optim.adam import adam as functional_adam
 
-from . import checks
-from .networks import QNetwork
+from . import checks, fast
+from .config import ALGOS, OPTIMIZERS, UPDATES
+from .networks import QNetwork, clip_per_agent
 from .replay import Batch
 
-__all__ = ["ALGOS", "UPDATES", "OPTIMIZERS", "Adam", "SGD", "DQN", "linear_epsilon", "td_target"]
+__all__ = ["ALGOS", "UPDATES", "OPTIMIZERS", "DQN", "linear_epsilon", "td_target"]
 
-ALGOS = ("dqn", "double", "dueling")
-"""Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
-UPDATES = ("fast", "autograd")
-"""How `DQN.update` takes its gradient step: hand-written backward + fused Adam, or autograd."""
-OPTIMIZERS = ("adam", "sgd")
-"""The optimizers: Adam (the paper's), or plain SGD (no momentum), whose step scales with the
-gradient, so with the rewards, where Adam's does not."""
 
 
 def linear_epsilon(step: int, start: float, end: float, decay_steps: int) -> float:
@@ -63,56 +55,6 @@ def td_target(reward, terminated, next_q_target, gamma: float, next_q_online=Non
         a_star = next_q_online.argmax(dim=-1, keepdim=True)
         next_v = next_q_target.gather(-1, a_star).squeeze(-1)
     return reward + gamma * (1.0 - terminated) * next_v
-
-
-class Adam:
-    """Adam (no weight decay) on one flat tensor holding every agent's every weight.
-
-    It calls torch's functional Adam, `torch.optim.adam.adam`: the kernels of
-    `torch.optim.Adam` without its per-step Python bookkeeping, which costs more than a fused
-    update of a small network. Adam is elementwise, so this is N independent optimizers.
-
-    Args:
-        param, grad: the flat weights and their gradient (same shape).
-        lr: learning rate. fused: one fused kernel (fast) or the foreach kernels (the exact
-            rounding of a per-layer `torch.optim.Adam(foreach=True)`).
-    """
-
-    def __init__(self, param: torch.Tensor, grad: torch.Tensor, lr: float, fused: bool = True,
-                 betas=(0.9, 0.999), eps: float = 1e-8):
-        self.param, self.grad, self.lr, self.fused, self.betas, self.eps = param, grad, lr, fused, betas, eps
-        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
-        self.steps = torch.zeros(())  # float32, as torch.optim.Adam keeps it
-
-    def step(self) -> None:
-        functional_adam([self.param], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.steps],
-                        foreach=not self.fused, fused=self.fused, amsgrad=False, beta1=self.betas[0],
-                        beta2=self.betas[1], lr=self.lr, weight_decay=0.0, eps=self.eps, maximize=False)
-
-    def state_dict(self) -> dict:
-        return {"exp_avg": self.exp_avg.clone(), "exp_avg_sq": self.exp_avg_sq.clone(), "steps": self.steps.clone()}
-
-    def load_state_dict(self, state: dict) -> None:
-        for name in ("exp_avg", "exp_avg_sq", "steps"):
-            getattr(self, name).copy_(state[name])
-
-
-class SGD:
-    """Plain gradient descent, θ ← θ − lr·∇ (no momentum, no weight decay), on one flat tensor: the
-    arithmetic of `torch.optim.SGD(foreach=False)` (one `add_` with alpha = −lr), so the fast and the
-    autograd update stay equal bit for bit. It keeps no state."""
-
-    def __init__(self, param: torch.Tensor, grad: torch.Tensor, lr: float):
-        self.param, self.grad, self.lr = param, grad, lr
-
-    def step(self) -> None:
-        self.param.add_(self.grad, alpha=-self.lr)
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        pass
 
 
 class DQN:
@@ -153,10 +95,8 @@ class DQN:
             self.optimizer = torch.optim.SGD([self.parameters], lr=lr, foreach=False)
         elif update == "autograd":
             self.optimizer = torch.optim.Adam([self.parameters], lr=lr, fused=fused_adam, foreach=not fused_adam)
-        elif optimizer == "sgd":
-            self.optimizer = SGD(self.q_network.flat, self.q_network.grad_flat, lr)
-        else:
-            self.optimizer = Adam(self.q_network.flat, self.q_network.grad_flat, lr, fused=fused_adam)
+        else:  # the fast update's optimizers step the flat weights with their flat gradient
+            self.optimizer = fast.flat_optimizer(optimizer, self.q_network, lr, fused_adam)
 
     @classmethod
     def from_config(cls, config, seeds, obs_dim: int, n_actions: int) -> DQN:
@@ -180,13 +120,13 @@ class DQN:
         y = r* + γ (1 − terminated) Q(s', argmax_a' Q(s', a'; θ); θ⁻)  (eq. 5, Double DQN)
         loss = mean over the batch of (Q(s, a; θ) − y)²  (or Huber), with r* the stored reward.
         """
-        obs, action, y = self._inputs(batch)
+        obs, action, y = self.td_inputs(batch)
         q = self.q_network.forward_with(self.parameters, obs).gather(-1, action).squeeze(-1)  # [n, b]
         if self.loss_kind == "mse":
             return (q - y).square().mean(dim=1)
         return F.smooth_l1_loss(q, y, reduction="none").mean(dim=1)
 
-    def _inputs(self, batch: Batch):
+    def td_inputs(self, batch: Batch):
         """The minibatch as tensors and its TD targets (no gradient flows into y):
         obs [n, b, obs_dim], action [n, b, 1], y [n, b]."""
         obs, next_obs = torch.from_numpy(batch.obs), torch.from_numpy(batch.next_obs)
@@ -199,44 +139,14 @@ class DQN:
     def update(self, batch: Batch) -> np.ndarray:
         """One gradient step for every agent on its minibatch; returns each agent's TD loss [n]."""
         if self.update_kind == "fast":
-            return self._fast_update(batch)
+            return fast.update(self, batch)
         self.optimizer.zero_grad()
         loss = self.loss(batch)
         loss.sum().backward()  # agents share no weights: each gets the gradient of its own loss
         if self.max_grad_norm is not None:
-            self._clip_per_agent(self.q_network.views(self.parameters.grad), self.max_grad_norm)
+            clip_per_agent(self.q_network.views(self.parameters.grad), self.max_grad_norm)
         self.optimizer.step()
         return loss.detach().numpy()
-
-    def _fast_update(self, batch: Batch) -> np.ndarray:
-        """`update` with the gradient of `loss` written out: dL/dQ at the taken action, then
-        `QNetwork.backward`, then the fused Adam."""
-        obs, action, y = self._inputs(batch)
-        q_all = self.q_network.forward_train(obs)
-        diff = q_all.gather(-1, action).squeeze(-1) - y  # [n, b]
-        inv_b = 1.0 / diff.shape[1]
-        if self.loss_kind == "mse":
-            per_agent = diff.square().mean(dim=1)
-            grad = (diff * 2.0) * inv_b
-        else:  # smooth L1 with β = 1
-            abs_diff = diff.abs()
-            per_agent = torch.where(abs_diff < 1, 0.5 * diff.square(), abs_diff - 0.5).mean(dim=1)
-            grad = diff.clamp(-1.0, 1.0) * inv_b
-        grad_q = torch.zeros_like(q_all).scatter_(-1, action, grad.unsqueeze(-1))
-        self.q_network.backward(grad_q)
-        if self.max_grad_norm is not None:
-            self._clip_per_agent(self.q_network.views(self.q_network.grad_flat), self.max_grad_norm)
-        self.optimizer.step()
-        return per_agent.numpy()
-
-    @staticmethod
-    @torch.no_grad()
-    def _clip_per_agent(grads: list[torch.Tensor], max_norm: float) -> None:
-        """Scale each agent's gradient (the [n_agents, ...] tensors `grads`) to a global norm ≤ max_norm."""
-        sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)
-        scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
-        for g in grads:
-            g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
 
     @torch.no_grad()
     def sync_target(self) -> None:

@@ -528,7 +528,7 @@ def _run_04a_2(count_rewrites):
 
 def _run_04a_3(train_five_beams):
     from .config import Config
-    from .train import train
+    from .runs import train
 
     seeds, episodes = (0,), 5
     table = train_five_beams(seeds, episodes)

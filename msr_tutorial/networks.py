@@ -4,21 +4,11 @@ One `torch.baddbmm` per layer computes all agents' layers in a single call, so N
 one forward and one backward, not N. Agents never share parameters: agent i's gradient is
 the gradient of its own loss. N = 1 is the plain single-network case.
 
-For the default fast update the backward pass is written out by hand (three lines per layer,
-below) instead of going through autograd (`DQN.loss` is the autograd form), and all parameters
-live in one flat tensor, so the optimizer updates every
-agent's every weight with a handful of elementwise ops. For networks this small, autograd's
-and the per-tensor optimizer's bookkeeping cost more than the arithmetic (see bench/).
-`tests/test_replay_dqn.py` checks these gradients against autograd.
-
-The hidden layers' outputs (and the backward's gradients) are written into buffers a network
-keeps from call to call (`Scratch`), not into new tensors: torch allocates CPU tensors with
-`posix_memalign`, and glibc's malloc (2.36 here) does not reuse a freed aligned block for the
-next aligned request of the same size once small allocations have landed beside it (glibc bug
-14581). A training step allocated a dozen such blocks and freed them again, between the small
-allocations of a Box2D env (LunarLander), and the process heap grew without bound, by tens of
-MB a minute, with almost all of it free. Reused buffers take the same kernels (`out=`) and give
-the same numbers bit for bit.
+All parameters live in one flat tensor (`QNetwork.flat`, with views per layer), so an optimizer
+updates every agent's every weight with a handful of elementwise ops. `DQN.loss` differentiates
+the network with autograd (`forward_with`); the default fast update uses `forward_train` and the
+hand-written backward of `fast.py`. Hidden layers write into buffers kept between calls
+(`Scratch`, which says why).
 """
 
 from __future__ import annotations
@@ -28,34 +18,7 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["QNetwork", "Scratch", "mlp_forward"]
-
-
-class Scratch:
-    """Tensors reused from call to call: `scratch(slot, shape, dtype)` returns the same
-    uninitialized tensor for the same slot, shape and dtype every time (a kernel writes it with
-    `out=`).
-
-    Holds at most `limit` tensors; a new one beyond that drops the oldest (shapes that change
-    from call to call, e.g. the running envs of an evaluation, keep no more than that alive).
-    """
-
-    def __init__(self, limit: int = 32):
-        self.limit = limit
-        self._tensors: dict[tuple, torch.Tensor] = {}
-
-    def __call__(self, slot, shape, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        key = (slot, tuple(shape), dtype)
-        tensor = self._tensors.get(key)
-        if tensor is None:
-            if len(self._tensors) >= self.limit:
-                del self._tensors[next(iter(self._tensors))]
-            with torch.inference_mode(False):  # a normal tensor, also when first asked for under inference mode
-                tensor = self._tensors[key] = torch.empty(key[1], dtype=dtype)
-        return tensor
-
-    def __len__(self) -> int:
-        return len(self._tensors)
+__all__ = ["QNetwork", "Scratch", "mlp_forward", "clip_per_agent"]
 
 
 def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | None = None,
@@ -101,7 +64,7 @@ def mlp_forward(weights, biases, obs: torch.Tensor, head_mask: torch.Tensor | No
 
 
 class QNetwork:
-    """A batched MLP Q-network (plain or dueling, paper Fig. 1) with a hand-written backward.
+    """A batched MLP Q-network (plain or dueling, paper Fig. 1).
 
     Args:
         rngs: one `numpy.random.Generator` per agent; agent i's initial weights are drawn from
@@ -114,7 +77,7 @@ class QNetwork:
 
     Attributes: `flat` (all parameters, one 1-D tensor), `weights`/`biases` (views into it,
     [n_agents, in, out] / [n_agents, 1, out]), and `grad_flat` with `grad_weights`/`grad_biases`
-    of the same layout, filled by `backward`; `head_mask` [1, 2·width, 1 + n_actions] (dueling)
+    of the same layout, filled by `fast.backward`; `head_mask` [1, 2·width, 1 + n_actions] (dueling)
     or None.
     """
 
@@ -143,7 +106,7 @@ class QNetwork:
             b.copy_(torch.from_numpy(np.stack([r.uniform(-bound, bound, b.shape[1:]) for r in rngs])))
         if self.head_mask is not None:
             self.weights[-1].mul_(self.head_mask)
-        self._acts: list[torch.Tensor] = []
+        self.activations: list[torch.Tensor] = []
         self.scratch = Scratch()  # the hidden layers' outputs and gradients, reused (module docstring)
 
     def views(self, flat: torch.Tensor) -> list[torch.Tensor]:
@@ -166,25 +129,10 @@ class QNetwork:
         return mlp_forward(params[0::2], params[1::2], obs, self.head_mask)
 
     def forward_train(self, obs: torch.Tensor) -> torch.Tensor:
-        """Like `__call__`, keeping each layer's input for the next `backward`."""
-        self._acts = []
-        return mlp_forward(self.weights, self.biases, obs, self.head_mask, self._acts, self.scratch, "train")
-
-    def backward(self, grad_q: torch.Tensor) -> None:
-        """Write dL/dθ into `grad_flat`, given dL/dQ [n, batch, n_actions] of the last `forward_train`."""
-        g = grad_q
-        if self.dueling:  # Q = V + A − mean(A): dV = Σ_a dQ, dA = dQ − mean_a dQ
-            g = torch.cat([grad_q.sum(-1, keepdim=True), grad_q - grad_q.mean(-1, keepdim=True)], dim=-1)
-        for layer in range(len(self.weights) - 1, -1, -1):
-            h = self._acts[layer]
-            torch.bmm(h.transpose(1, 2), g, out=self.grad_weights[layer])  # dW = hᵀ g
-            if self.head_mask is not None and layer == len(self.weights) - 1:
-                self.grad_weights[layer].mul_(self.head_mask)  # the dueling head's blocks only
-            torch.sum(g, dim=1, keepdim=True, out=self.grad_biases[layer])  # db = Σ_batch g
-            if layer:  # through the ReLU: zero where its output h was 0 (autograd's own op)
-                dh = torch.bmm(g, self.weights[layer].transpose(1, 2), out=self.scratch(("dh", layer), h.shape))
-                g = torch.ops.aten.threshold_backward.grad_input(dh, h, 0,
-                                                                grad_input=self.scratch(("dz", layer), h.shape))
+        """Like `__call__`, keeping each layer's input in `activations` for the hand-written
+        backward (`fast.backward`)."""
+        self.activations = []
+        return mlp_forward(self.weights, self.biases, obs, self.head_mask, self.activations, self.scratch, "train")
 
     def copy_from(self, other: QNetwork) -> None:
         self.flat.copy_(other.flat)
@@ -201,3 +149,46 @@ class QNetwork:
                              f"expected {[tuple(v.shape[1:]) for v in views]}")
         for v, p in zip(views, params):
             v[i].copy_(p)
+
+
+class Scratch:
+    """Tensors reused from call to call: `scratch(slot, shape, dtype)` returns the same
+    uninitialized tensor for the same slot, shape and dtype every time (a kernel writes it with
+    `out=`).
+
+    Why: torch allocates CPU tensors with `posix_memalign`, and glibc's malloc (2.36 here) does not
+    reuse a freed aligned block for the next aligned request of the same size once small
+    allocations have landed beside it (glibc bug 14581). A training step allocated a dozen such
+    blocks and freed them again, between the small allocations of a Box2D env (LunarLander), and
+    the process heap grew without bound, by tens of MB a minute, with almost all of it free.
+    Reused buffers take the same kernels (`out=`) and give the same numbers bit for bit.
+
+    Holds at most `limit` tensors; a new one beyond that drops the oldest (shapes that change
+    from call to call, e.g. the running envs of an evaluation, keep no more than that alive).
+    """
+
+    def __init__(self, limit: int = 32):
+        self.limit = limit
+        self._tensors: dict[tuple, torch.Tensor] = {}
+
+    def __call__(self, slot, shape, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        key = (slot, tuple(shape), dtype)
+        tensor = self._tensors.get(key)
+        if tensor is None:
+            if len(self._tensors) >= self.limit:
+                del self._tensors[next(iter(self._tensors))]
+            with torch.inference_mode(False):  # a normal tensor, also when first asked for under inference mode
+                tensor = self._tensors[key] = torch.empty(key[1], dtype=dtype)
+        return tensor
+
+    def __len__(self) -> int:
+        return len(self._tensors)
+
+
+@torch.no_grad()
+def clip_per_agent(grads: list[torch.Tensor], max_norm: float) -> None:
+    """Scale each agent's gradient (the [n_agents, ...] tensors `grads`) to a global norm ≤ max_norm."""
+    sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)
+    scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))

@@ -63,15 +63,13 @@ from pathlib import Path
 import numpy as np
 
 from .checks import count
-from .config import Config
-from .dqn import ALGOS
-from .train import train
+from .config import ALGOS, Config
+from .runs import merge_chunks, train
 
 __all__ = ["STUDIES", "SCHEDULES", "UAV_SCHEDULES", "UAV_TERMINAL_GAIN", "LUNAR_EVAL_EVERY", "LUNAR_EVAL_EPISODES",
            "CONFIRM_UAV_SEEDS", "CONFIRM_LUNAR_SEEDS", "CONFIRM_LUNAR_EPISODES", "MECHANISM_SEEDS",
            "MECHANISM_EPISODES", "MECHANISM_GAIN", "MECHANISM_SGD_LRS", "MECHANISM_SGD_LR", "terminal_gain",
-           "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_chunks",
-           "merge_study_chunks"]
+           "study_parts", "part_configs", "part_folder", "run_study", "run_parts", "merge_study_chunks"]
 
 UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
@@ -288,7 +286,6 @@ def run_parts(name, out, schedule, configs: dict, progress, command, eval_episod
     return tables
 
 
-
 def merge_study_chunks(name: str, out: str | os.PathLike, part: str, chunk_roots, schedule: str | None = None,
                        command: str | None = None, seeds=None, episodes: int | None = None) -> Path:
     """`merge_chunks` for a part of a named study: the chunks are ROOT/<part>/ (ROOT/<schedule>/<part>/
@@ -308,90 +305,3 @@ def merge_study_chunks(name: str, out: str | os.PathLike, part: str, chunk_roots
         return merge_chunks(chunks, Path(out) / sub, config, command)
 
 
-def merge_chunks(chunks, out_dir: str | os.PathLike, config: Config, command: str | None = None) -> Path:
-    """Assemble one study part from finished runs of chunks of its seeds (each made by the same
-    part with `seeds` set to a subset, e.g. `study lunar --parts dqn --seeds 0-4 --out A`).
-
-    An agent's run depends only on its seed, so the chunks' agents are the part's agents: this
-    writes into `out_dir` the files the part run in one batch writes (records.csv.gz, evals.csv.gz
-    when the part evaluates, greedy_eval.csv.gz when every chunk has one, models/, config.json with
-    `command`), rows in the part's agent order. Each chunk must be complete, of `config` up to its
-    seeds, and together they must hold every seed of `config` once. Returns `out_dir`.
-    """
-    from .locks import exclusive
-
-    chunks, out = [Path(c) for c in chunks], Path(out_dir)
-    with exclusive(out, "the part's folder"):
-        return _merge(chunks, out, config, command)
-
-
-def _merge(chunks: list[Path], out: Path, config: Config, command) -> Path:
-    """`merge_chunks` into `out`, whose lock the caller holds."""
-    import dataclasses
-    import json
-
-    import pandas as pd
-
-    from .checkpoints import read_checked, write_checked
-    from .evaluate import read_eval, read_evals, write_eval, write_evals
-    from .kernels import describe, same_results
-    from .records import atomic_write_bytes, read_records, write_records
-    from .train import _completed_table, _table_names, check_digests, check_same_config, digests, read_run_config
-
-    seen: list[int] = []
-    made_from = []  # the chunks' commands
-    kernels: list = []  # every sitting's kernels, of every chunk
-    for c in chunks:
-        saved = read_run_config(c / "config.json")
-        made_from.append(saved["command"])
-        if not saved["complete"]:
-            raise ValueError(f"{c} holds an unfinished run: finish it (rerun its command) before merging")
-        check_digests(c, saved, _table_names(config, "records.csv.gz"))
-        for k in saved.get("kernels") or [None]:
-            if kernels and not same_results(kernels[0], k):
-                if len(kernels) == 1 and c == chunks[0]:
-                    raise ValueError(f"{c} was resumed on other kernels than it started with, so it is not the "
-                                     f"chunk run in one sitting; rerun it on one kind of CPU, or with "
-                                     f"MSR_KERNELS=compatible (README, 'Reproducibility')")
-                raise ValueError(f"{c} was computed with other kernels than {chunks[0]} "
-                                 f"({describe(k) if k else 'not recorded'}; the first: "
-                                 f"{describe(kernels[0]) if kernels[0] else 'not recorded'}), so the merged part "
-                                 f"would not be the part run whole; rerun the chunks on one kind of CPU, or all "
-                                 f"with MSR_KERNELS=compatible (README, 'Reproducibility')")
-            kernels.append(k)
-        seeds = tuple(saved["config"].get("seeds", ()))
-        try:
-            check_same_config(saved["config"], replace(config, seeds=seeds), c / "config.json")
-        except ValueError as e:
-            raise ValueError(f"{str(e).split('; ')[0]}: it is not a chunk of this part; remake it with the part's "
-                             f"arguments and --seeds, or leave it out") from None
-        seen += seeds
-    if sorted(seen) != sorted(config.seeds):
-        raise ValueError(f"the chunks hold seeds {sorted(seen)}, the part needs {sorted(config.seeds)} once each; "
-                         f"run the missing chunk or leave out the extra one")
-    order = {s["agent"]: k for k, s in enumerate(config.agents())}
-
-    def merged(read, name: str, key: str):
-        table = pd.concat([read(c / name) for c in chunks], ignore_index=True)
-        return table.iloc[np.lexsort((table[key].to_numpy(), table["agent"].map(order).to_numpy()))]
-
-    out.mkdir(parents=True, exist_ok=True)
-    records = merged(read_records, "records.csv.gz", "episode").reset_index(drop=True)
-    write_records(out / "records.csv.gz", records)
-    _completed_table(out / "records.csv.gz", config)  # every agent, episodes 1..N, in order
-    if config.eval_every:
-        write_evals(out / "evals.csv.gz", merged(read_evals, "evals.csv.gz", "global_step"))
-    if all((c / "greedy_eval.csv.gz").is_file() for c in chunks):
-        write_eval(out / "greedy_eval.csv.gz", merged(read_eval, "greedy_eval.csv.gz", "eval_episode"))
-    fix = "rerun that chunk's command with --resume to save it again"
-    (out / "models").mkdir(exist_ok=True)
-    for c in chunks:
-        for path in sorted((c / "models").glob("*.pt")):
-            state = read_checked(path, "model file", fix)
-            state["config"] = dataclasses.asdict(config)  # the part's config: the agent is the same
-            write_checked(out / "models" / path.name, state)
-    tables = ["records.csv.gz"] + (["evals.csv.gz"] if config.eval_every else [])
-    meta = {"config": dataclasses.asdict(config), "command": command, "complete": True,
-            "sha256": digests(out, tables), "chunks": made_from, "kernels": kernels[:1]}
-    atomic_write_bytes(out / "config.json", json.dumps(meta, indent=2).encode())
-    return out

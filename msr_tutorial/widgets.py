@@ -164,7 +164,7 @@ def curve_selector(table: pd.DataFrame, column: str = "hit_rate", ylabel: str | 
     setting = labels(table)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
-    from .jobs import cores, warm_up
+    from .split import cores, warm_up
 
     if cores() > 1:
         warm_up(1)  # the helper process imports while the student chooses: Train starts both at once
@@ -286,12 +286,12 @@ def playground_run(etas, n_seeds: int = PLAYGROUND_SEEDS, algo: str = "dqn", epi
     the episodes recorded so far (all agents together), their total and the trainer
     (`trainer.table()` is the record table so far).
 
-    `jobs` (None: every core): the seeds are split over that many processes (`jobs.SplitTrainer`,
+    `jobs` (None: every core): the seeds are split over that many processes (`split.SplitTrainer`,
     the same table as one batch), so a student waits about half as long on two cores.
     """
     import time
 
-    from .jobs import SplitTrainer
+    from .split import SplitTrainer
 
     config = playground_config(etas, n_seeds, algo, episodes)
     every = checks.real(every, "every", 0.0)
@@ -383,7 +383,7 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
 
     The defaults (η = 2 and 8, 5 seeds, DQN, `PLAYGROUND_EPISODES` = 400 episodes: 15 agents): a
     press took 7.9-9.1 s on the course machine (2 cores, quiet), the seeds split over the kernel and
-    one helper process (`jobs.SplitTrainer`; the helper starts when the playground is built, so its
+    one helper process (`split.SplitTrainer`; the helper starts when the playground is built, so its
     imports are done when Train is pressed), and 9.5-10.5 s in the kernel alone (two rounds each).
     The split gains little at 15 agents (a batch's step costs about the same for 8 agents as for
     15) and more for larger choices: 40 agents trained in 12.9 s instead of 19.1 s
@@ -432,7 +432,7 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plt.close(fig)
-    from .jobs import cores, warm_up
+    from .split import cores, warm_up
 
     if cores() > 1:
         warm_up(1)  # the helper process imports while the student chooses: Train starts both at once

@@ -169,6 +169,7 @@ def test_the_kept_test_on_lunarlander_is_the_audit_number():
     assert out["mean_diff_kept"] == pytest.approx(188.3) and out["p_kept"] == pytest.approx(0.703, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_the_preregistered_analysis_runs_on_the_exploratory_studies(tmp_path):
     """A dry run of `confirmatory` on the studies the hypotheses came from (seeds 0-9): the
     pipeline, not the confirmation. Its numbers are `paired`'s (nothing was censored there)."""
@@ -189,3 +190,33 @@ def test_the_preregistered_analysis_runs_on_the_exploratory_studies(tmp_path):
     (tmp_path / "lunar").symlink_to(Path("data/lunar_study/eta_sweep").resolve())
     with pytest.raises(ValueError, match="must hold the settings 'DQN' and 'DQN \\+ MSR \\(η=5\\)'"):
         confirmatory(tmp_path)
+
+
+def test_the_sgd_rate_is_chosen_by_the_plans_rule(tmp_path, monkeypatch):
+    import json
+
+    from msr_tutorial import analysis, study
+
+    def evals(first_good):  # 3 agents; agent k's success reaches 0.8 at evaluation first_good[k] (None: never)
+        rows = []
+        for k, good in enumerate(first_good):
+            for e in range(6):
+                ok = good is not None and e >= good
+                rows.append(dict(agent=f"dqn_s{k}", seed=k, algo="dqn", msr=False, eta=float("nan"),
+                                 global_step=(e + 1) * 100, episode=(e + 1) * 10, success_rate=0.9 if ok else 0.1))
+        return pd.DataFrame(rows)
+
+    parts = {0.001: evals([4, 4, None]), 0.003: evals([2, 3, None]), 0.01: evals([2, 2, 1]), 0.03: "diverged"}
+    monkeypatch.setattr(study, "MECHANISM_SGD_LRS", (0.001, 0.003, 0.01, 0.03, 0.1))
+    for lr, e in parts.items():
+        (tmp_path / f"sgd_lr_{lr:g}").mkdir()
+        meta = {"complete": False, "diverged": "agent dqn_s0 diverged"} if isinstance(e, str) else {"complete": True}
+        (tmp_path / f"sgd_lr_{lr:g}" / "config.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(analysis, "read_part", lambda part: {"evals": parts[float(part.name.split("_")[-1])]})
+    table, chosen = analysis.sgd_lr_choice(tmp_path)
+    assert list(table["status"]) == ["complete", "complete", "complete", "diverged", "not run"]
+    assert list(table["median_greedy_E_c_steps"][:3]) == [500.0, 400.0, 300.0] and chosen == 0.01
+    parts[0.01] = evals([3, 3, None])  # a tie with 0.003's median: the smaller rate
+    assert analysis.sgd_lr_choice(tmp_path)[1] == 0.003
+    parts.update({0.001: evals([None, None, 1]), 0.003: evals([None, None, None]), 0.01: evals([None, 1, None])})
+    assert analysis.sgd_lr_choice(tmp_path)[1] is None  # no finite median: SGD does not learn it

@@ -4,11 +4,10 @@ import subprocess
 import sys
 
 import pytest
+from helpers import QUICK
 
 from msr_tutorial import read_records
 from msr_tutorial.__main__ import main, parse_seeds
-
-QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
 
 
 def test_train_writes_table_and_config(tmp_path, capsys):

@@ -14,6 +14,8 @@ import pytest
 from msr_tutorial import cluster, study
 from msr_tutorial.checkpoints import load_model
 
+pytestmark = pytest.mark.slow  # tests/conftest.py: the tiers
+
 SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
 
 
@@ -29,6 +31,8 @@ def _same_part(a: Path, b: Path):
         assert all(np.array_equal(x, y) for x, y in zip(qa.q_network.agent_params(0), qb.q_network.agent_params(0)))
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_maze_study_on_ray_equals_the_local_run(tmp_path, monkeypatch):
     local = study.run_study("maze", tmp_path / "local", progress=False, **SMALL)
     on_ray = cluster.run_study_ray("maze", tmp_path / "ray", progress=False, chunk_seeds=1, **SMALL)
@@ -56,6 +60,8 @@ def _cli(*args, **kw):
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tmp_path):
     """The chunk of seed 0 is killed (SIGKILL to its Ray worker) after its first checkpoint; Ray
     runs the task again, it resumes from the checkpoint, and the merged part equals a local run."""
@@ -78,6 +84,8 @@ def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tm
     _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
     """SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
     the same command again skips what is done, resumes the rest and ends with the local run's files."""

@@ -17,6 +17,7 @@ ROOT = doctor.ROOT
 URL = "https://app.rerun.io/version/0.41.0/notebook/widget.js"
 
 
+@pytest.mark.slow
 def test_every_check_passes_here(monkeypatch):
     monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
     out = io.StringIO()
@@ -29,6 +30,7 @@ def test_every_check_passes_here(monkeypatch):
                      "rerun viewer assets", "widgets front end", "reproducibility"]
 
 
+@pytest.mark.slow
 def test_the_command_line():
     env = {k: v for k, v in os.environ.items() if k != "RERUN_NOTEBOOK_ASSET"}
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "doctor"], capture_output=True, text=True,
@@ -170,6 +172,7 @@ def _part_copy(tmp_path, records):
     return folder
 
 
+@pytest.mark.slow
 def test_reproducibility_says_whether_this_machine_gives_the_committed_digits(tmp_path):
     import dataclasses
 

@@ -19,36 +19,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import QUICK, cli, one_line_error
 
 from msr_tutorial import Config, msr_reward, read_records, train
-from msr_tutorial.__main__ import main
-from msr_tutorial.checkpoints import load_checkpoint, load_model, read_checked, save_models, write_checked
+from msr_tutorial.checkpoints import load_model, read_checked, save_models, write_checked
 from msr_tutorial.record import record_model, rollouts_from_recording
 from msr_tutorial.records import COLUMNS, write_records
+from msr_tutorial.runs import load_checkpoint
 from msr_tutorial.train import Trainer, check_memory
 
 COLUMNS_LIST = list(COLUMNS)
 
 ROOT = Path(__file__).resolve().parents[1]
-QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
 SMALL = dict(episodes=20, learning_starts=50, buffer_size=500, eps_decay_steps=300, hidden=(8,))
-
-
-def cli(args, capsys):
-    """Run `python -m msr_tutorial ARGS` in this process: (exit status, stdout, stderr)."""
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def one_line_error(code, err, *words):
-    assert code == 2, err
-    assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("python -m msr_tutorial: error: ")
-    for w in words:
-        assert w in err, (w, err)
 
 
 def leftovers(*dirs):
@@ -138,6 +121,7 @@ def test_full_tmpfs_train_and_models(tiny_fs, tmp_path, capsys):
 MODEL = ROOT / "data/models/uav_dqn_msr/dqn_msr2_s0.pt"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("free", [64 * 1024, 8 * 1024])
 def test_full_tmpfs_recording_is_refused_up_front(tiny_fs, free):
     """With a few KB left, rerun's file writer used to block without end, deaf to Ctrl-C and SIGTERM:
@@ -299,16 +283,15 @@ def test_a_crafted_model_file_runs_no_code(tmp_path):
 
 
 @pytest.fixture
-def done_run(tmp_path, capsys):
-    args = ["train", "--seeds", "0-1", *QUICK, "--out", tmp_path]
-    assert cli(args, capsys)[0] == 0
-    return args, tmp_path
+def done_run_args(done_run):
+    """`conftest.done_run` (a copy of the session's finished run) and the command that made it."""
+    return ["train", "--seeds", "0-1", *QUICK, "--out", done_run], done_run
 
 
 @pytest.mark.parametrize("content", ["{}", "[]", '{"config": {"seeds": [0, 1]', "",
                                      '{"config": {}, "complete": "yes"}'])
-def test_a_damaged_config_json_names_the_file(done_run, content, capsys):
-    args, out = done_run
+def test_a_damaged_config_json_names_the_file(done_run_args, content, capsys):
+    args, out = done_run_args
     (out / "config.json").write_text(content)
     code, _, err = cli([*args, "--resume"], capsys)
     one_line_error(code, err, str(out / "config.json"))
@@ -331,8 +314,8 @@ def _garbage_bool(lines):
     (_short_row, ["data row 5"]),
     (_garbage_bool, ["data row 3", "'maybe' is not 0 or 1"]),
 ])
-def test_a_completed_run_verifies_its_table_before_trusting_it(done_run, edit, words, capsys):
-    args, out = done_run
+def test_a_completed_run_verifies_its_table_before_trusting_it(done_run_args, edit, words, capsys):
+    args, out = done_run_args
     lines = (out / "records.csv").read_text().splitlines()
     (out / "records.csv").write_text("\n".join(edit(lines)) + "\n")
     code, stdout, err = cli([*args, "--resume"], capsys)
@@ -341,10 +324,10 @@ def test_a_completed_run_verifies_its_table_before_trusting_it(done_run, edit, w
     assert cli([*args, "--resume"], capsys)[0] == 0 and len(read_records(out / "records.csv")) == 10
 
 
-def test_a_value_changed_by_hand_in_a_completed_table_is_found(done_run, capsys):
+def test_a_value_changed_by_hand_in_a_completed_table_is_found(done_run_args, capsys):
     """A return edited to another plausible number passes every range check: the table's SHA-256 in
     config.json finds it."""
-    args, out = done_run
+    args, out = done_run_args
     assert "sha256" in json.loads((out / "config.json").read_text())
     lines = (out / "records.csv").read_text().splitlines()
     fields = lines[4].split(",")
@@ -362,8 +345,8 @@ def _negative_steps(lines):
     return lines[:5] + [",".join(fields)] + lines[6:]
 
 
-def test_a_completed_run_refuses_impossible_values(done_run, capsys):
-    args, out = done_run
+def test_a_completed_run_refuses_impossible_values(done_run_args, capsys):
+    args, out = done_run_args
     lines = (out / "records.csv").read_text().splitlines()
     (out / "records.csv").write_text("\n".join(_negative_steps(lines)) + "\n")
     code, _, err = cli([*args, "--resume"], capsys)
@@ -590,8 +573,8 @@ def test_replay_web_prints_one_line_and_runs_the_viewer_itself(monkeypatch, caps
 # 12. --out '', a refused resume names the field, --threads does not block a resume -----------------------------
 
 
-def test_out_and_resume_checks(done_run, capsys):
-    args, out = done_run
+def test_out_and_resume_checks(done_run_args, capsys):
+    args, out = done_run_args
     for command in (["train", *QUICK], ["study", "uav"]):
         code, _, err = cli([*command, "--out", ""], capsys)
         one_line_error(code, err, "--out must name a folder")

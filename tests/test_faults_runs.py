@@ -20,24 +20,16 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from test_faults import cli, one_line_error
+from helpers import QUICK, SMALL, cli, one_line_error
 
 from msr_tutorial import Config, read_records, train
 from msr_tutorial.locks import FolderBusy, exclusive, lock_file
+from msr_tutorial.runs import accept_run
 from msr_tutorial.study import merge_study_chunks, run_study
-from msr_tutorial.train import Diverged, accept_run
+from msr_tutorial.train import Diverged
 
 ROOT = Path(__file__).resolve().parents[1]
-QUICK = ["--episodes", "5", "--learning-starts", "50", "--hidden", "8", "--buffer-size", "500", "--no-progress"]
-SMALL = dict(episodes=5, learning_starts=50, buffer_size=500, hidden=(8,))
 TINY_STUDY = ["--seeds", "0", "--episodes", "3", "--eval-episodes", "2", "--no-progress"]
-
-
-@pytest.fixture
-def done_run(tmp_path, capsys):
-    out = tmp_path / "run"
-    assert cli(["train", "--seeds", "0-1", *QUICK, "--out", out], capsys)[0] == 0
-    return out
 
 
 # 2. A run that diverges is not a success ------------------------------------------------------------------------
@@ -143,7 +135,7 @@ def test_an_old_run_without_digests_is_accepted_explicitly(done_run, capsys):
 
 def test_the_committed_runs_have_well_formed_digests():
     """Every completed run in data/ can be resumed and merged: its digests are there and match."""
-    from msr_tutorial.train import check_digests, read_run_config
+    from msr_tutorial.runs import check_digests, read_run_config
 
     configs = sorted((ROOT / "data").rglob("config.json"))
     assert len(configs) >= 19
@@ -191,6 +183,7 @@ def test_a_second_train_on_one_out_is_refused_naming_the_first(done_run, holder,
     assert not lock_file(done_run).exists()  # released and removed at the end
 
 
+@pytest.mark.slow
 def test_two_trains_at_once_one_is_refused(tmp_path):
     """Two real processes on one --out: while the first trains (its lock file is there; its run is
     minutes long), the second is refused in one line; then the first is stopped (SIGTERM)."""

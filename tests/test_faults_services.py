@@ -15,7 +15,7 @@ from pathlib import Path
 from urllib.parse import unquote
 
 import pytest
-from test_faults import cli, one_line_error
+from helpers import cli, one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 RRD = ROOT / "data/recordings/maze_dqn_msr.rrd"
@@ -71,6 +71,7 @@ def option(cmd, name):
     return int(cmd[cmd.index(name) + 1])
 
 
+@pytest.mark.xdist_group("viewer ports")
 def test_replay_web_with_the_default_ports_taken_serves_and_prints_free_ones(monkeypatch, capsys):
     from msr_tutorial.__main__ import GRPC_PORT, WEB_VIEWER_PORT
 
@@ -85,6 +86,7 @@ def test_replay_web_with_the_default_ports_taken_serves_and_prints_free_ones(mon
     assert (option(cmd, "--web-viewer-port"), option(cmd, "--port")) == (web, grpc)  # the address it serves
 
 
+@pytest.mark.xdist_group("viewer ports")
 def test_replay_web_with_a_taken_port_given_is_one_line(monkeypatch, capsys):
     from msr_tutorial.__main__ import WEB_VIEWER_PORT
 
@@ -115,6 +117,8 @@ def test_a_viewer_that_does_not_start_is_one_line_and_no_address(monkeypatch, ca
     assert out == "" and "\x1b" not in err
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("viewer ports")
 def test_the_real_viewer_serves_the_address_it_prints():
     """With the default web port taken, the printed address's ports are listened on by the rerun process
     that `replay --web` started (not by whoever holds the defaults)."""
@@ -145,6 +149,8 @@ def test_the_real_viewer_serves_the_address_it_prints():
 LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_a_local_ray_instance_listens_on_127_0_0_1_only():
     """Started as `study --engine ray` starts it (no --address): every listening TCP socket of the driver
     and of Ray's processes (gcs_server, raylet, agents, workers) is on the loopback address."""
@@ -280,6 +286,7 @@ def test_a_rerun_goes_on_with_the_earlier_split_of_the_seeds(tmp_path):
         assert cluster._split([tmp_path / n for n in names], seeds) == split, names
 
 
+@pytest.mark.slow
 def test_the_rerun_after_a_killed_driver_says_first_what_it_found_and_reuses_it(tmp_path, monkeypatch, capsys):
     """The same command again (here with another --chunk-seeds): its first line counts the chunk
     folders; the finished chunk is not trained again, the begun one is, and the part equals a local run."""

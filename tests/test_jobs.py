@@ -10,10 +10,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
-from test_faults import cli
+from helpers import cli
 
-from msr_tutorial import jobs
+from msr_tutorial import jobs, split
 from msr_tutorial.checkpoints import load_model
 
 TINY = ["--seeds", "0", "--episodes", "30", "--eval-episodes", "2", "--no-progress"]
@@ -35,6 +36,7 @@ def files(root: Path) -> dict:
     return out
 
 
+@pytest.mark.slow
 def test_jobs_2_writes_the_files_of_jobs_1_byte_for_byte(tmp_path, capsys):
     args = ["study", "uav", "--parts", "dqn,dqn_terminal", *TINY]
     assert cli([*args, "--out", tmp_path / "seq", "--jobs", "1"], capsys)[0] == 0
@@ -93,6 +95,7 @@ def test_jobs_must_be_a_count_and_local(tmp_path, capsys):
     assert code == 2 and "--jobs goes with --engine local" in err
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_every_part_and_keeps_their_checkpoints(tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C) while both parts train: exit 130, no part's
     process left, each part's last checkpoint kept for the same command to resume from (a resumed
@@ -139,15 +142,15 @@ def test_a_split_batch_is_the_one_batch_row_for_row():
     whole = Trainer(config)
     table = whole.run(progress=False)
     seen = []
-    split = jobs.SplitTrainer(config, 2)
-    assert split.blocks == [(0, 1), (2,)]
-    result = split.run(callbacks=[lambda s, rows: seen.extend((r["agent"], r["episode"]) for r in rows)],
+    trainer = split.SplitTrainer(config, 2)
+    assert trainer.blocks == [(0, 1), (2,)]
+    result = trainer.run(callbacks=[lambda s, rows: seen.extend((r["agent"], r["episode"]) for r in rows)],
                        progress=False)
     pd.testing.assert_frame_equal(result, table)
-    pd.testing.assert_frame_equal(split.evals(), whole.evals())
-    assert not split.evals().empty and split.done
+    pd.testing.assert_frame_equal(trainer.evals(), whole.evals())
+    assert not trainer.evals().empty and trainer.done
     assert sorted(seen) == sorted(zip(table["agent"], table["episode"]))  # every row reaches the callbacks once
-    assert {r["agent"] for r in split.rows if r["seed"] == 2}  # the helper's rows came back
+    assert {r["agent"] for r in trainer.rows if r["seed"] == 2}  # the helper's rows came back
     pd.testing.assert_frame_equal(train(config, jobs=2, progress=False), table)  # a warm helper: the same again
 
 
@@ -163,12 +166,12 @@ def test_a_split_batch_refuses_a_run_folder_and_bad_jobs(tmp_path):
         else:
             raise AssertionError("a run folder with jobs=2 was accepted")
     try:
-        jobs.SplitTrainer(config, 0)
+        split.SplitTrainer(config, 0)
     except ValueError as e:
         assert "jobs" in str(e)
     else:
         raise AssertionError("jobs=0 was accepted")
-    assert jobs.SplitTrainer(config, 8).blocks == [(0,), (1,)]  # no more processes than seeds
+    assert split.SplitTrainer(config, 8).blocks == [(0,), (1,)]  # no more processes than seeds
     assert not (tmp_path / "run").exists()
 
 
@@ -176,8 +179,8 @@ def test_a_killed_helper_is_one_line_and_an_interrupt_stops_the_helpers():
     from msr_tutorial import Config
 
     config = Config.for_env("uav", seeds=(0, 1), msr=True, eta=(2.0,), baseline=True, episodes=300)
-    jobs.warm_up(1)
-    helper = jobs._HELPERS[0][0]
+    split.warm_up(1)
+    helper = split._HELPERS[0][0]
 
     def kill(split, rows):
         if helper.is_alive():
@@ -185,23 +188,24 @@ def test_a_killed_helper_is_one_line_and_an_interrupt_stops_the_helpers():
             helper.join()
 
     try:
-        jobs.SplitTrainer(config, 2).run(callbacks=[kill], progress=False)
+        split.SplitTrainer(config, 2).run(callbacks=[kill], progress=False)
     except ValueError as e:
         assert "helper process training seeds (1,)" in str(e) and "train again" in str(e) and "\n" not in str(e)
     else:
         raise AssertionError("a killed helper went unnoticed")
-    assert not jobs._HELPERS  # not reused
+    assert not split._HELPERS  # not reused
 
     def interrupt(split, rows):
         raise KeyboardInterrupt
 
     try:
-        jobs.SplitTrainer(config, 2).run(callbacks=[interrupt], progress=False)
+        split.SplitTrainer(config, 2).run(callbacks=[interrupt], progress=False)
     except KeyboardInterrupt:
         pass
-    assert not jobs._HELPERS  # the helper that trained the other half was stopped, not left training
+    assert not split._HELPERS  # the helper that trained the other half was stopped, not left training
 
 
+@pytest.mark.slow
 def test_a_script_without_a_main_guard_trains_once(tmp_path):
     script = tmp_path / "script.py"
     script.write_text("from msr_tutorial import Config, train\n"

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from msr_tutorial import Config, cluster, kernels, train
-from msr_tutorial.train import resumed_kernels
+from msr_tutorial.runs import resumed_kernels
 
 X86_MKL = platform.machine() in kernels.X86_64 and kernels.in_force()["mkl_branch"] is not None
 """Where the compatible kernels exist and MKL's branch can be read back (Linux and macOS x86-64 builds)."""
@@ -36,6 +36,7 @@ def _cli(*args, **env):
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not X86_MKL, reason="the compatible kernels are oneMKL's and ATen's x86-64 ones")
 def test_the_compatible_setting_is_in_force_after_import():
     code = "import json, msr_tutorial; print(json.dumps(msr_tutorial.kernels.in_force()))"
@@ -45,6 +46,7 @@ def test_the_compatible_setting_is_in_force_after_import():
     assert native["setting"] == "native" and native["mkl_branch"] != "COMPATIBLE"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not X86_MKL, reason="the compatible kernels are oneMKL's and ATen's x86-64 ones")
 def test_a_setting_that_came_too_late_is_not_called_compatible():
     code = ("import os, torch; torch.ones(3).sum(); torch.ones(64, 64) @ torch.ones(64, 64); "
@@ -65,6 +67,7 @@ def test_a_run_records_the_kernels_it_computed_with(tmp_path):
     assert saved["kernels"] == [kernels.in_force()]
 
 
+@pytest.mark.slow
 def test_a_child_process_asking_for_native_kernels_does_not_inherit_the_compatible_ones():
     code = "import msr_tutorial; print(msr_tutorial.kernels.in_force()['setting'])"
     parent = ("import os, subprocess, sys, msr_tutorial; "
@@ -123,6 +126,7 @@ def _merge(out, *roots, **env):
                 "1", "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots), **env)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not X86_MKL, reason="forces ATen's capabilities of x86-64")
 def test_chunks_made_with_other_kernels_are_not_merged(tmp_path):
     """A chunk made with ATen's default kernels beside one made with this CPU's: one line, nothing

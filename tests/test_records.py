@@ -47,6 +47,7 @@ def row(**changes) -> dict:
     return {**base, **changes}
 
 
+@pytest.mark.slow
 def test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes(tmp_path):
     """Every table under data/ and tests/data/: read, then written again (uncompressed, so the
     comparison is of the CSV bytes), gives the file's own bytes; and the values are those of a

@@ -48,6 +48,8 @@ import pytest
 from msr_tutorial import Config, kernels, read_records, train, write_records
 from msr_tutorial.records import COLUMNS
 
+pytestmark = pytest.mark.slow  # tests/conftest.py: the tiers
+
 DATA = Path(__file__).parent / "data"
 COMPATIBLE = DATA / "compatible"
 ALGOS = ("dqn", "double", "dueling")

@@ -192,11 +192,11 @@ def test_updates_reuse_the_buffers_of_the_step_before(algo):
 
     dqn.update(data)
     dqn.greedy_actions(obs)
-    before, acts = buffers(), [a.data_ptr() for a in dqn.q_network._acts[1:]]
+    before, acts = buffers(), [a.data_ptr() for a in dqn.q_network.activations[1:]]
     for _ in range(3):
         dqn.update(data)
         dqn.greedy_actions(obs)
-    assert buffers() == before and [a.data_ptr() for a in dqn.q_network._acts[1:]] == acts
+    assert buffers() == before and [a.data_ptr() for a in dqn.q_network.activations[1:]] == acts
     assert all(ptrs for ptrs in before.values())
 
     net, x = dqn.q_network, torch.from_numpy(batch(2)[0])

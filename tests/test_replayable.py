@@ -60,6 +60,7 @@ def test_set_state_replays_the_running_episodes():
     vec.close(), other.close()
 
 
+@pytest.mark.slow
 def test_a_lunar_run_killed_after_a_checkpoint_resumes_to_the_same_table(tmp_path):
     full = train(lunar_config(), progress=False)
     out = tmp_path / "run"

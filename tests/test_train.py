@@ -64,11 +64,13 @@ def test_agent_depends_on_its_seed_not_on_its_batch(table):
     assert_tables_equal(alone, select(table, agent="dqn_msr2_s1"))
 
 
+@pytest.mark.slow
 def test_thread_count_does_not_change_the_table(table):
     two = train(Config(seeds=(0, 1), msr=True, baseline=True, threads=2, **QUICK), progress=False)
     assert_tables_equal(two, table)
 
 
+@pytest.mark.slow
 def test_dueling_agent_depends_on_its_seed_not_on_its_batch():
     config = dict(algo="dueling", **{**QUICK, "episodes": 80})
     batch = train(Config(seeds=(0, 1, 2, 3), **config), progress=False)
@@ -120,6 +122,7 @@ def test_unwritable_out_dir(tmp_path):
         train(Config(**QUICK), blocker / "sub", progress=False)
 
 
+@pytest.mark.slow
 def test_dqn_learns_the_maze():
     """DQN reaches an 80 % hit rate on the default maze within its budget, for fixed seeds."""
     table = train(Config(seeds=(0, 1, 2), episodes=600), progress=False)
