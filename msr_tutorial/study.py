@@ -163,9 +163,10 @@ MECHANISM_SEEDS, MECHANISM_EPISODES, MECHANISM_GAIN = tuple(range(30, 40)), 2000
 the reward factor of its scaling arms (MSR's typical factor on the terminal rewards)."""
 MECHANISM_SGD_LRS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
 """The candidate SGD learning rates, each a baseline-only part `sgd_lr_<lr>` (`data/mechanism/PLAN.md`)."""
-MECHANISM_SGD_LR = None
-"""The SGD learning rate chosen from the `sgd_lr_*` parts by the plan's rule (None: not yet chosen,
-so the study has no SGD arms yet)."""
+MECHANISM_SGD_LR = 0.01
+"""The SGD learning rate chosen from the `sgd_lr_*` parts by the plan's rule (`analysis.sgd_lr_choice`
+on data/mechanism: median greedy E_c 35 000, 16 250, 11 250, 26 250 global steps for lr 1e-3 to
+3e-2; at 1e-1 all 10 agents censored). Set only after those parts ran; the SGD arms ran after."""
 
 
 def _mechanism(algo: str = "dqn", **overrides) -> Config:

@@ -234,3 +234,12 @@ def test_epsilon_greedy_policy_is_greedy_at_zero_and_per_env_seeded():
     np.testing.assert_array_equal(several[3].actions, alone.actions)
     with pytest.raises(ValueError, match="epsilon must be a finite number in"):
         epsilon_greedy(dqn, 1.5, [0])
+
+
+def test_the_sgd_rate_is_the_one_the_rule_chose_on_the_committed_calibration():
+    from msr_tutorial.analysis import sgd_lr_choice
+
+    table, chosen = sgd_lr_choice("data/mechanism")
+    assert chosen == study.MECHANISM_SGD_LR and (table["status"] == "complete").all()
+    parts = study.study_parts("mechanism")
+    assert parts["sgd_msr"].optimizer == "sgd" and parts["sgd_msr"].lr == chosen
