@@ -199,7 +199,8 @@ PRESETS: dict[str, dict] = {
               "learning_starts": 10_000, "target_update_interval": 1000, "hidden": (64, 64), "episodes": 5000,
               "checkpoint_every": 250_000},
     # Paper §4.1: batch 32, γ 0.9, lr 1e-4, replay 50000, ε 1 → 0.05 decaying with steps. Ours, fixed
-    # on plain DQN only (10 seeds, 1500 episodes) before any MSR run and then frozen: MLP 64×64,
+    # on plain DQN only (10 seeds, 1500 episodes; data/uav_calibration/short, committed before the
+    # first UAV study's MSR data) and unchanged since: MLP 64×64,
     # ε over 30000 steps, target copy every 500 steps, 1000 steps of collection. That gave E_c
     # 1203–1326 for all 10 seeds: learnable well inside 5000 episodes, not trivially early.
     "uav": {"gamma": 0.9, "lr": 1e-4, "buffer_size": 50_000, "eps_end": 0.05, "eps_decay_steps": 30_000,

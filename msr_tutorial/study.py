@@ -75,10 +75,12 @@ UAV_SCHEDULES = {"short": 30_000, "long": 90_000}
 """ε decay steps (1 → 0.05, linear in global steps) of the UAV study's two schedules. `short` is
 the `uav` preset's (fixed on plain DQN, 10 seeds × 1500 episodes: training E_c 1203–1326; on
 the env with eq. 14's target term, 1244–1326).
-`long` was chosen on plain DQN alone (10 seeds × 5000 episodes, `data/uav_calibration/`), by a
-rule set before looking: the shortest candidate whose median training E_c lies in the paper's
-≈ 3000–4500 episodes (leaving MSR room to be slower within 5000). 60 000 steps gave a median of
-2682 (2615–2864), 90 000 gave 4190 (3982–4300; the paper's DQN: 4085). Frozen before any MSR run."""
+`long` was chosen on plain DQN alone (10 seeds × 5000 episodes, `data/uav_calibration/`) between
+two candidates, by the rule "the shortest candidate whose median training E_c lies in the paper's
+≈ 3000–4500 episodes" (leaving MSR room to be slower within 5000), whose wording was first
+committed together with the candidates' results (0dd7393): 60 000 steps gave a median of 2682
+(2615–2864), 90 000 gave 4190 (3982–4300; the paper's DQN: 4085). It was fixed before the current
+study's MSR runs, but after a first UAV study had already shown MSR's delay (notebook 04a)."""
 UAV_EVAL_EVERY, UAV_EVAL_EPISODES = 2500, 50
 """The UAV study's greedy evaluation during training: every 2500 global steps, 50 held-out episodes."""
 

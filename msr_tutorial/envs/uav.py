@@ -280,13 +280,15 @@ class UAVSearch(gym.Env):
       `mu2` (−0.05/π), `mu3` (−0.05): finite numbers.
     - `max_steps` integer ≥ 1 (200). `render_mode`: None or `"rgb_array"` (uint8 [400, 400, 3]).
 
-    ## Calibration (frozen before any MSR run)
-    These defaults and the trainer's `PRESETS["uav"]` were set on plain DQN only. The paper's
+    ## Calibration
+    These defaults and the trainer's `PRESETS["uav"]` were set on plain DQN only (the target term of
+    eq. 14 came later, after a first UAV study had run MSR on the env without it: notebook 04a; on
+    this env the preset's E_c is 1244–1326). The paper's
     batch 32, γ 0.9, lr 1e-4, replay 50000 and ε 1 → 0.05 were kept. We chose an MLP 64×64, ε
     decaying over 30000 steps, a target copy every 500 steps and 1000 steps of collection. In
     one run of 10 seeds × 1500 episodes this gave E_c = 1203–1326 for every seed, well inside
     5000 episodes and not trivially early (`python -m msr_tutorial train --env uav --seeds 0-9
-    --episodes 1500 ...`). Nothing was tuned on MSR's results.
+    --episodes 1500 ...`). No setting was chosen on MSR's results.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
