@@ -50,7 +50,7 @@ from .records import labels
 
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
-           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice"]
+           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -392,3 +392,50 @@ def sgd_lr_choice(folder: str | os.PathLike = "data/mechanism") -> tuple[pd.Data
         return table, None
     best = finite["median_greedy_E_c_steps"].min()
     return table, float(min(finite.index[finite["median_greedy_E_c_steps"] == best]))
+
+
+def _base_and_msr(table: pd.DataFrame) -> tuple[str, str]:
+    """The labels of a part's two settings: the one without MSR, then the one with."""
+    names = list(table.index.unique("setting"))
+    base = [s for s in names if " + MSR " not in s]
+    if len(base) != 1 or len(names) != 2:
+        raise ValueError(f"the part must hold one setting without MSR and one with, got {names}")
+    return base[0], next(s for s in names if s != base[0])
+
+
+def mechanism(folder: str | os.PathLike = "data/mechanism", eval_every: int = 2500) -> pd.DataFrame:
+    """The analysis of `data/mechanism/PLAN.md`: for each optimizer setting (`adam`, `adam_lr155`,
+    `sgd`) whose parts are in `folder`, greedy E_c in global steps of MSR (η = 2), terminal ×1.55 and
+    all rewards ×1.55 against that setting's baseline (the no-MSR agents of `<setting>_msr`), paired
+    by seed, Holm within the setting (`paired`, complete-case and with censored seeds kept); and the
+    plan's cross-check, all rewards ×1.55 at lr 1.55e-4 against the baseline at lr 1e-4 (`setting`
+    "cross"). Rows (setting, arm). Exploratory: no confirmatory claim."""
+    folder = Path(folder)
+
+    def greedy(part: str, rename: str | None = None) -> pd.DataFrame:
+        tables = read_part(folder / part)
+        out = greedy_convergence(tables["evals"])[["greedy_ec_step"]].rename(columns={"greedy_ec_step":
+                                                                                      "greedy_E_c_steps"})
+        return out.rename(index={out.index.get_level_values(0)[0]: rename}, level=0) if rename else out
+
+    frames = {}
+    for setting in ("adam", "adam_lr155", "sgd"):
+        if not all((folder / f"{setting}_{arm}" / "config.json").is_file() for arm in ("msr", "terminal", "scaled")):
+            continue
+        main = greedy(f"{setting}_msr")
+        base, msr = _base_and_msr(main)
+        tables = {"MSR η = 2": main,
+                  "terminal ×1.55": pd.concat([main.loc[[base]], greedy(f"{setting}_terminal", "arm")]),
+                  "all rewards ×1.55": pd.concat([main.loc[[base]], greedy(f"{setting}_scaled", "arm")])}
+        stats = paired(tables, base=base, treated={"MSR η = 2": msr, "terminal ×1.55": "arm",
+                                                   "all rewards ×1.55": "arm"}, eval_every=eval_every)
+        frames[setting] = stats.xs("greedy_E_c_steps", level="metric")
+    if "adam" in frames and "adam_lr155" in frames:
+        base = greedy("adam_msr")
+        label = _base_and_msr(base)[0]
+        cross = pd.concat([base.loc[[label]], greedy("adam_lr155_scaled", "arm")])
+        frames["cross"] = paired({"all rewards ×1.55 at lr 1.55e-4 vs baseline at 1e-4": cross}, base=label,
+                                 treated="arm", eval_every=eval_every).xs("greedy_E_c_steps", level="metric")
+    if not frames:
+        raise ValueError(f"{folder} holds no complete optimizer setting (parts <setting>_msr, _terminal, _scaled)")
+    return pd.concat(frames, names=["setting", "arm"])

@@ -220,3 +220,18 @@ def test_the_sgd_rate_is_chosen_by_the_plans_rule(tmp_path, monkeypatch):
     assert analysis.sgd_lr_choice(tmp_path)[1] == 0.003
     parts.update({0.001: evals([None, None, 1]), 0.003: evals([None, None, None]), 0.01: evals([None, 1, None])})
     assert analysis.sgd_lr_choice(tmp_path)[1] is None  # no finite median: SGD does not learn it
+
+
+def test_the_mechanism_analysis_pairs_each_arm_with_its_own_optimizers_baseline():
+    from msr_tutorial.analysis import mechanism
+
+    out = mechanism("data/mechanism")
+    adam = out.loc["adam"]
+    assert list(adam.index) == ["MSR η = 2", "terminal ×1.55", "all rewards ×1.55"] and (adam["n"] == 10).all()
+    # MSR − baseline on the same seeds, recomputed from the evaluations by hand
+    from msr_tutorial.metrics import greedy_convergence
+
+    ec = greedy_convergence(read_part("data/mechanism/adam_msr")["evals"])["greedy_ec_step"]
+    by_hand = (ec.loc["DQN + MSR (η=2)"] - ec.loc["DQN"]).mean()
+    assert adam.loc["MSR η = 2", "mean_diff"] == pytest.approx(by_hand)
+    assert adam["p_holm"].max() <= 1 and (adam["p_holm"] >= adam["p"]).all()
