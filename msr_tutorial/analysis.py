@@ -44,13 +44,15 @@ from .metrics import (
     greedy_convergence,
     holm,
     paired_comparison,
+    paired_values,
     summarize,
 )
 from .records import labels
 
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
-           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism"]
+           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "PAPER_SPEEDUPS",
+           "single_run_chance", "seeds_needed"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -439,3 +441,38 @@ def mechanism(folder: str | os.PathLike = "data/mechanism", eval_every: int = 25
     if not frames:
         raise ValueError(f"{folder} holds no complete optimizer setting (parts <setting>_msr, _terminal, _scaled)")
     return pd.concat(frames, names=["setting", "arm"])
+
+
+PAPER_SPEEDUPS = {"dqn": 0.1951, "double": 0.0694, "dueling": 0.2733}
+"""Table 1's E_c "promotion" with MSR, 1 − E_c(MSR) / E_c(original): DQN 4085 → 3288, Double DQN
+3500 → 3257, Dueling DQN 4065 → 2954. The paper's design: one run of each."""
+
+
+def single_run_chance(base, treated, margin: float) -> tuple[float, int]:
+    """The chance that a *single* paired run (one seed, the paper's design) shows MSR faster by at
+    least `margin` (relative: 1 − treated / base ≥ margin): the share of the seeds that did, and
+    their number. `base`, `treated`: a convergence metric per seed (Series indexed by seed, as
+    `per_seed(...)[metric].loc[setting]`); a censored MSR agent was not faster, a censored baseline
+    beside a converged MSR agent was."""
+    b, t = paired_values(base, treated)
+    margin = checks.real(margin, "margin", -1.0, 1.0)
+    faster = np.where(np.isnan(t), False, np.where(np.isnan(b), True, 1.0 - t / np.where(b == 0, np.nan, b) >= margin))
+    return (float(np.mean(faster)) if faster.size else float("nan")), int(faster.size)
+
+
+def seeds_needed(differences, effect: float, alpha: float = 0.05, power: float = 0.8) -> int:
+    """Seeds a paired test needs to detect a mean difference of `effect` with the spread of
+    `differences` (their SD): n = ⌈((z_{1−α/2} + z_power) · sd / effect)²⌉, the normal
+    approximation (2.8 · sd / effect squared at α = 0.05 and 80 % power; exercise 04b.3)."""
+    from scipy.stats import norm
+
+    d = np.asarray(pd.to_numeric(pd.Series(list(differences)), errors="coerce"), dtype=np.float64)
+    d = d[np.isfinite(d)]
+    if d.size < 2:
+        raise ValueError(f"differences must hold at least 2 finite values, got {d.size}")
+    effect = checks.real(effect, "effect")
+    if effect == 0:
+        raise ValueError("effect must be nonzero (a difference of 0 needs infinitely many seeds)")
+    z = norm.ppf(1 - checks.real(alpha, "alpha", 0, 1, low_open=True, high_open=True) / 2) + \
+        norm.ppf(checks.real(power, "power", 0, 1, low_open=True, high_open=True))
+    return int(np.ceil((z * d.std(ddof=1) / abs(effect)) ** 2))

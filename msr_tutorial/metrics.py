@@ -26,7 +26,7 @@ from .records import labels
 
 __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
            "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
-           "sign_flip_p", "holm", "paired_comparison", "censored_comparison", "greedy_convergence"]
+           "sign_flip_p", "holm", "paired_values", "paired_comparison", "censored_comparison", "greedy_convergence"]
 
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
@@ -103,7 +103,7 @@ def paired_ci(base, treated, n_boot: int = 10_000, level: float = 0.95, seed: in
     `base`, `treated`: per-seed values (Series indexed by seed, as the `*_by_group` functions give
     for one setting, or {seed: value}); seeds are resampled in pairs (`bootstrap(paired=True)`).
     """
-    a, b = _paired(base, treated)
+    a, b = paired_values(base, treated)
     ok = np.isfinite(a) & np.isfinite(b)
     return _percentile_ci((b[ok], a[ok]), lambda t, s, axis: np.mean(t - s, axis=axis), n_boot, level, seed,
                           paired=True)
@@ -171,7 +171,7 @@ def average_reward_by_group(table: pd.DataFrame, start: int = 4000, end: int = 5
     return _per_agent(table, "avg_raw_reward", lambda a: average_reward(a, start, end), "R_a")
 
 
-def _paired(base, treated) -> tuple[np.ndarray, np.ndarray]:
+def paired_values(base, treated) -> tuple[np.ndarray, np.ndarray]:
     """The values [n] of the seeds both have, aligned by seed (None → NaN)."""
     def series(v):
         v = v if isinstance(v, pd.Series) else pd.Series(dict(v), dtype=object)
@@ -189,7 +189,7 @@ def prob_improves(base, treated) -> tuple[float, int]:
     than any finite one; a tie (both equal, or both censored) counts one half. Returns
     (probability, number of paired seeds); NaN when no seed is shared.
     """
-    a, b = (np.where(np.isnan(x), np.inf, x) for x in _paired(base, treated))
+    a, b = (np.where(np.isnan(x), np.inf, x) for x in paired_values(base, treated))
     wins = np.where(a == b, 0.5, (b < a).astype(float))
     return (float(wins.mean()) if wins.size else float("nan")), int(wins.size)
 
@@ -228,7 +228,7 @@ def paired_comparison(base, treated, n_boot: int = 10_000, level: float = 0.95, 
     """MSR − baseline paired by seed: {n, mean_diff, ci_low, ci_high, p} over the seeds both have a
     finite value for (a censored E_c leaves its pair out; n says how many remain). The CI is the
     paired percentile bootstrap (`paired_ci`), p the exact sign-flip p-value (`sign_flip_p`)."""
-    a, b = _paired(base, treated)
+    a, b = paired_values(base, treated)
     ok = np.isfinite(a) & np.isfinite(b)
     diff = b[ok] - a[ok]
     low, high = paired_ci(base, treated, n_boot, level, seed) if ok.sum() > 1 else (float("nan"), float("nan"))
@@ -244,7 +244,7 @@ def censored_comparison(base, treated, censor_at: float, n_boot: int = 10_000, l
     n_censored (censored agents, both settings), mean_diff, ci_low, ci_high, p}: the paired
     bootstrap CI and the exact sign-flip p of those differences. With nothing censored it is
     `paired_comparison`. (`analysis.censor_value` says where a study's metric puts `censor_at`.)"""
-    a, b = _paired(base, treated)
+    a, b = paired_values(base, treated)
     censor_at = checks.real(censor_at, "censor_at")
     finite = np.concatenate([a[np.isfinite(a)], b[np.isfinite(b)]])
     if finite.size and censor_at <= finite.max():

@@ -235,3 +235,19 @@ def test_the_mechanism_analysis_pairs_each_arm_with_its_own_optimizers_baseline(
     by_hand = (ec.loc["DQN + MSR (η=2)"] - ec.loc["DQN"]).mean()
     assert adam.loc["MSR η = 2", "mean_diff"] == pytest.approx(by_hand)
     assert adam["p_holm"].max() <= 1 and (adam["p_holm"] >= adam["p"]).all()
+
+
+def test_what_one_run_can_show_and_how_many_seeds_a_claim_needs():
+    from msr_tutorial.analysis import PAPER_SPEEDUPS, seeds_needed, single_run_chance
+
+    base = pd.Series([1000.0, 1000.0, 1000.0, np.nan, 1000.0], index=range(5))
+    treated = pd.Series([700.0, 850.0, np.nan, 900.0, 1100.0], index=range(5))
+    # faster by >= 20 %: seed 0 (30 %); seed 3's baseline never converged, MSR did: faster; seed 2: MSR censored
+    assert single_run_chance(base, treated, 0.2) == (0.4, 5)
+    assert single_run_chance(base, treated, 0.1)[0] == pytest.approx(0.6)
+    assert PAPER_SPEEDUPS["dqn"] == pytest.approx(1 - 3288 / 4085, abs=1e-4)
+    d = np.array([1.0, -1.0] * 5)  # SD 1.054
+    assert seeds_needed(d, 1.0) == int(np.ceil((2.8016 * d.std(ddof=1)) ** 2))  # (z_.975 + z_.8) · sd / effect
+    assert seeds_needed(d, 0.5) > seeds_needed(d, 1.0)
+    with pytest.raises(ValueError, match="effect must be nonzero"):
+        seeds_needed(d, 0)
