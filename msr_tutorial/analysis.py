@@ -322,7 +322,8 @@ def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
     Columns: hypothesis, part, metric, n (pairs), censored_base, censored_msr (agents), mean_diff,
     ci_low, ci_high (paired bootstrap 95 %), p, p_holm, verdict (replicated / contradicted / not
     replicated, by the preregistered rule on p_holm and the sign), and for H1–H3 n_complete,
-    mean_diff_complete, p_complete, p_holm_complete.
+    mean_diff_complete, p_complete, p_holm_complete. H4 is "pending" while `folder` has no part
+    `lunar` (it runs for hours; H1–H3 are final once their parts are there).
     """
     from .config import ALGOS
     from .study import UAV_EVAL_EVERY
@@ -352,6 +353,10 @@ def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
                      "p_holm": s["p_holm_kept"], "verdict": _verdict(s["p_holm_kept"], s["mean_diff_kept"]),
                      "n_complete": int(s["n"]), "mean_diff_complete": s["mean_diff"], "p_complete": s["p"],
                      "p_holm_complete": s["p_holm"]})
+    if not (folder / "lunar" / "records.csv.gz").is_file():  # the LunarLander part runs for hours: not yet
+        rows.append({"hypothesis": "H4", "part": "lunar", "metric": "hovering share, episodes 1001–2000",
+                     "verdict": "pending (part lunar not run yet)"})
+        return pd.DataFrame(rows).set_index("hypothesis")
     records = read_part(folder / "lunar")["records"]
     rates = timeout_rate_by_group(records, max_steps=1000, start=1000, end=2000)
     base, treated = "DQN", "DQN + MSR (η=5)"

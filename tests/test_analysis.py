@@ -190,6 +190,9 @@ def test_the_preregistered_analysis_runs_on_the_exploratory_studies(tmp_path):
     (tmp_path / "lunar").symlink_to(Path("data/lunar_study/eta_sweep").resolve())
     with pytest.raises(ValueError, match="must hold the settings 'DQN' and 'DQN \\+ MSR \\(η=5\\)'"):
         confirmatory(tmp_path)
+    (tmp_path / "lunar").unlink()  # not run yet: H1-H3 stand, H4 waits
+    pending = confirmatory(tmp_path)
+    assert pending.loc["H4", "verdict"].startswith("pending") and (pending["verdict"][:3] == "replicated").all()
 
 
 def test_the_sgd_rate_is_chosen_by_the_plans_rule(tmp_path, monkeypatch):
