@@ -30,13 +30,14 @@ lab: $(STAMP)
 doctor: $(STAMP)
 	$(PY) -m msr_tutorial doctor
 
-# Unit tests, then every notebook top to bottom in quick mode (nbval, lax: only cells marked
-# NBVAL_CHECK_OUTPUT are compared), on every core (pytest-xdist; tests/conftest.py says what runs
-# beside what). TEST_JOBS=1 runs them one after another.
+# Unit tests on every core (pytest-xdist; conftest.py says what runs beside what; TEST_JOBS=1: one
+# after another), then every notebook top to bottom in quick mode, one at a time (nbval, lax: only
+# cells marked NBVAL_CHECK_OUTPUT are compared; under xdist a worker whose queue runs dry tears the
+# notebook's kernel down between cells, so the notebooks run in one process).
 TEST_JOBS ?= auto
 test: $(STAMP)
-	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup --nbval-lax \
-		--nbval-kernel-name $(KERNEL) tests notebooks
+	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup tests
+	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) notebooks
 
 # The fast tier, for contributors between commits: no slow, browser, Ray or notebook tests.
 check: $(STAMP)

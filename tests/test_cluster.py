@@ -14,7 +14,7 @@ import pytest
 from msr_tutorial import cluster, study
 from msr_tutorial.checkpoints import load_model
 
-pytestmark = pytest.mark.slow  # tests/conftest.py: the tiers
+pytestmark = [pytest.mark.slow, pytest.mark.ray]  # ../conftest.py: the tiers (one worker runs every Ray test)
 
 SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
 

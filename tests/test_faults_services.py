@@ -174,6 +174,7 @@ def test_a_local_ray_instance_listens_on_127_0_0_1_only():
     assert [s for s in sockets if s[1].ip not in LOOPBACK] == [], sockets
 
 
+@pytest.mark.ray
 def test_joining_a_cluster_keeps_rays_own_addresses(monkeypatch):
     """Only a local instance is made single-machine: with --address, Ray chooses the node's address as
     ever (the cluster's nodes must reach the driver), and the switch is back after a local start."""

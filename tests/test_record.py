@@ -16,7 +16,7 @@ from msr_tutorial.record import Recorder, make_blueprint, read_recording, record
 from msr_tutorial.scenes import FRAME_DOWNSCALE, check_scene_env, scene_for
 from msr_tutorial.train import Trainer
 
-pytestmark = pytest.mark.slow  # tests/conftest.py: the tiers
+pytestmark = pytest.mark.slow  # ../conftest.py: the tiers
 
 CONFIG = Config(seeds=(0, 1), msr=True, baseline=True, episodes=60, learning_starts=100, buffer_size=2000,
                 eps_decay_steps=500, hidden=(16,))

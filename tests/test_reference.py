@@ -48,7 +48,7 @@ import pytest
 from msr_tutorial import Config, kernels, read_records, train, write_records
 from msr_tutorial.records import COLUMNS
 
-pytestmark = pytest.mark.slow  # tests/conftest.py: the tiers
+pytestmark = pytest.mark.slow  # ../conftest.py: the tiers
 
 DATA = Path(__file__).parent / "data"
 COMPATIBLE = DATA / "compatible"
