@@ -108,6 +108,13 @@ def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
     _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
+def _ray_running() -> bool:
+    """Whether a Ray cluster runs on this machine (its GCS server process)."""
+    import psutil
+
+    return any("gcs_server" in (p.info["name"] or "") for p in psutil.process_iter(["name"]))
+
+
 @pytest.mark.parametrize("args, message", [
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
     (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
@@ -115,11 +122,18 @@ def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
     (["--chunk-seeds", "0"], "chunk_seeds must be"),
 ])
 def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
+    if args == ["--address", "auto"]:  # `auto` finds any cluster on this machine (Ray scans the processes)
+        deadline = time.monotonic() + 60  # an earlier test's cluster may still be shutting down
+        while _ray_running() and time.monotonic() < deadline:
+            time.sleep(1)
+        if _ray_running():
+            pytest.skip("a Ray cluster runs on this machine, so --address auto finds it")
+    env = {**os.environ, "RAY_ADDRESS": ""}
     run = _cli("study", "maze", "--seeds", "0", "--episodes", "2", "--engine", "ray", *args,
-               "--out", str(tmp_path), env={**os.environ, "RAY_ADDRESS": ""})
+               "--out", str(tmp_path / "out"), env=env)
     out, err = run.communicate(timeout=120)
     assert run.returncode == 2 and message in err and "Traceback" not in err, err
-    assert not (tmp_path / "eta_sweep").exists()
+    assert not (tmp_path / "out" / "eta_sweep").exists()
 
 
 def test_ray_options_need_the_ray_engine(tmp_path):
