@@ -333,12 +333,11 @@ def confirmatory(folder: str | os.PathLike = "data/confirm") -> pd.DataFrame:
     for algo in ALGOS:
         part = read_part(folder / algo)
         table = per_seed(part["records"], part["evals"])[["greedy_E_c_steps"]]
-        names = list(table.index.unique("setting"))
-        base = [s for s in names if " + MSR " not in s]
-        treated = [s for s in names if s not in base]
-        if len(base) != 1 or len(treated) != 1:
-            raise ValueError(f"{folder / algo} must hold one setting without MSR and one with, got {names}")
-        tables[algo], labels_of[algo] = table, (base[0], treated[0])
+        try:
+            labels_of[algo] = _base_and_msr(table)
+        except ValueError as e:
+            raise ValueError(f"{folder / algo}: {e}") from None
+        tables[algo] = table
     stats = paired(tables, base={a: b for a, (b, _) in labels_of.items()},
                    treated={a: t for a, (_, t) in labels_of.items()}, eval_every=UAV_EVAL_EVERY)
     rows = []
