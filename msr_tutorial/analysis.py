@@ -51,8 +51,8 @@ from .records import labels
 
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
-           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "PAPER_SPEEDUPS",
-           "single_run_chance", "seeds_needed"]
+           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "eta_sweep", "PAPER_SPEEDUPS",
+           "PAPER_REWARD_GAINS", "single_run_chance", "seeds_needed"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
            "greedy_E_c_steps": "greedy E_c (global steps)", "greedy_E_c": "greedy E_c (episodes)",
@@ -447,20 +447,76 @@ def mechanism(folder: str | os.PathLike = "data/mechanism", eval_every: int = 25
     return pd.concat(frames, names=["setting", "arm"])
 
 
+def eta_sweep(folder: str | os.PathLike = "data/uav_eta", mechanism_folder: str | os.PathLike = "data/mechanism",
+              eval_every: int = 2500) -> pd.DataFrame:
+    """The η sweep and step/terminal decomposition of `data/mechanism/PLAN.md` (`study uav_eta`):
+    per algorithm (DQN, Dueling DQN) whose parts are all in `folder`, greedy E_c in global steps of
+    every arm — MSR with η = 0.5 … 10, MSR η = 2 on non-terminating transitions only ("steps only")
+    and on terminating ones only ("terminal only") — against the same-seed baseline (`paired`,
+    complete-case and with censored seeds kept; Holm across the arms of the algorithm). DQN's
+    baseline and η = 2 are the agents of `mechanism_folder`'s part `adam_msr` (the same configs
+    and seeds, as the plan says). Rows (algorithm, arm), arms in the order η ascending, steps
+    only, terminal only. Exploratory: no confirmatory claim."""
+    folder, mechanism_folder = Path(folder), Path(mechanism_folder)
+
+    def greedy(path: Path) -> pd.DataFrame:
+        out = greedy_convergence(read_part(path)["evals"])[["greedy_ec_step"]]
+        return out.rename(columns={"greedy_ec_step": "greedy_E_c_steps"})
+
+    def eta_of(label: str) -> float:
+        return float(label.split("η=")[1].rstrip(")"))
+
+    frames = {}
+    for algo, name in (("dqn", "DQN"), ("dueling", "Dueling DQN")):
+        parts = [f"{algo}_eta", f"{algo}_steps_only", f"{algo}_terminal_only"]
+        if not all((folder / part / "records.csv.gz").is_file() for part in parts):
+            continue
+        sweep = greedy(folder / f"{algo}_eta")
+        if algo == "dqn":  # its baseline and η = 2: the mechanism study's agents
+            sweep = pd.concat([greedy(mechanism_folder / "adam_msr"), sweep])
+        names = list(sweep.index.unique("setting"))
+        base = [s for s in names if " + MSR " not in s]
+        if len(base) != 1:
+            raise ValueError(f"{folder / parts[0]}: expected one setting without MSR, got {names}")
+        base = base[0]
+        arms = {f"η = {eta_of(s):g}": s for s in sorted((s for s in names if s != base), key=eta_of)}
+        tables = {arm: sweep.loc[[base, label]] for arm, label in arms.items()}
+        treated = dict(arms)
+        for where in ("steps", "terminal"):
+            arm = greedy(folder / f"{algo}_{where}_only")
+            arm = arm.rename(index={arm.index.get_level_values(0)[0]: "arm"}, level=0)
+            tables[f"η = 2, {where} only"] = pd.concat([sweep.loc[[base]], arm])
+            treated[f"η = 2, {where} only"] = "arm"
+        stats = paired(tables, base=base, treated=treated, eval_every=eval_every)
+        frames[name] = stats.xs("greedy_E_c_steps", level="metric")
+    if not frames:
+        raise ValueError(f"{folder} holds no complete algorithm (parts <algo>_eta, _steps_only, _terminal_only); "
+                         "run python -m msr_tutorial study uav_eta")
+    return pd.concat(frames, names=["algorithm", "arm"])
+
+
 PAPER_SPEEDUPS = {"dqn": 0.1951, "double": 0.0694, "dueling": 0.2733}
 """Table 1's E_c "promotion" with MSR, 1 − E_c(MSR) / E_c(original): DQN 4085 → 3288, Double DQN
 3500 → 3257, Dueling DQN 4065 → 2954. The paper's design: one run of each."""
+PAPER_REWARD_GAINS = {"dqn": 0.0589, "double": 0.0307, "dueling": 0.1014}
+"""Table 1's R_a "promotion" with MSR, R_a(MSR) / R_a(original) − 1: DQN 0.4700 → 0.4977, Double DQN
+0.4718 → 0.4863, Dueling DQN 0.4468 → 0.4921."""
 
 
-def single_run_chance(base, treated, margin: float) -> tuple[float, int]:
-    """The chance that a *single* paired run (one seed, the paper's design) shows MSR faster by at
-    least `margin` (relative: 1 − treated / base ≥ margin): the share of the seeds that did, and
-    their number. `base`, `treated`: a convergence metric per seed (Series indexed by seed, as
-    `per_seed(...)[metric].loc[setting]`); a censored MSR agent was not faster, a censored baseline
-    beside a converged MSR agent was."""
+def single_run_chance(base, treated, margin: float, better: str = "lower") -> tuple[float, int]:
+    """The chance that a *single* paired run (one seed, the paper's design) shows MSR better by at
+    least `margin`, relative to the baseline: for a convergence metric (`better="lower"`) faster,
+    1 − treated / base ≥ margin; for a reward (`better="higher"`) treated / base − 1 ≥ margin. It
+    returns the share of the seeds that did, and their number. `base`, `treated`: the metric per
+    seed (Series indexed by seed, as `per_seed(...)[metric].loc[setting]`); a censored (NaN) MSR
+    agent was not better, a censored baseline beside a converged MSR agent was."""
+    if better not in ("lower", "higher"):
+        raise ValueError(f"better must be 'lower' (a convergence metric) or 'higher' (a reward), got {better!r}")
     b, t = paired_values(base, treated)
     margin = checks.real(margin, "margin", -1.0, 1.0)
-    faster = np.where(np.isnan(t), False, np.where(np.isnan(b), True, 1.0 - t / np.where(b == 0, np.nan, b) >= margin))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = 1.0 - t / b if better == "lower" else t / b - 1.0
+    faster = np.where(np.isnan(t), False, np.where(np.isnan(b), True, np.nan_to_num(gain, nan=-np.inf) >= margin))
     return (float(np.mean(faster)) if faster.size else float("nan")), int(faster.size)
 
 

@@ -241,16 +241,54 @@ def test_the_mechanism_analysis_pairs_each_arm_with_its_own_optimizers_baseline(
 
 
 def test_what_one_run_can_show_and_how_many_seeds_a_claim_needs():
-    from msr_tutorial.analysis import PAPER_SPEEDUPS, seeds_needed, single_run_chance
+    from msr_tutorial.analysis import PAPER_REWARD_GAINS, PAPER_SPEEDUPS, seeds_needed, single_run_chance
 
     base = pd.Series([1000.0, 1000.0, 1000.0, np.nan, 1000.0], index=range(5))
     treated = pd.Series([700.0, 850.0, np.nan, 900.0, 1100.0], index=range(5))
     # faster by >= 20 %: seed 0 (30 %); seed 3's baseline never converged, MSR did: faster; seed 2: MSR censored
     assert single_run_chance(base, treated, 0.2) == (0.4, 5)
     assert single_run_chance(base, treated, 0.1)[0] == pytest.approx(0.6)
+    # a reward: better is higher; seed 4 (+10 %) is the only one up by >= 5 % (seed 3's baseline is NaN: counted better)
+    assert single_run_chance(base, treated, 0.05, better="higher") == (0.4, 5)
+    with pytest.raises(ValueError, match="better must be 'lower'"):
+        single_run_chance(base, treated, 0.1, better="faster")
+    assert PAPER_REWARD_GAINS["dueling"] == pytest.approx(0.4921 / 0.4468 - 1, abs=1e-4)
     assert PAPER_SPEEDUPS["dqn"] == pytest.approx(1 - 3288 / 4085, abs=1e-4)
     d = np.array([1.0, -1.0] * 5)  # SD 1.054
     assert seeds_needed(d, 1.0) == int(np.ceil((2.8016 * d.std(ddof=1)) ** 2))  # (z_.975 + z_.8) · sd / effect
     assert seeds_needed(d, 0.5) > seeds_needed(d, 1.0)
     with pytest.raises(ValueError, match="effect must be nonzero"):
         seeds_needed(d, 0)
+
+
+def test_the_eta_sweep_pairs_every_arm_with_the_same_seed_baseline(tmp_path, monkeypatch):
+    from msr_tutorial import analysis
+
+    def evals(algo, eta, first_good):  # agent k's success reaches 0.8 at evaluation first_good[k] (None: never)
+        rows = []
+        for k, good in enumerate(first_good):
+            for e in range(8):
+                rows.append(dict(agent=f"{algo}_{eta}_s{k}", seed=k, algo=algo, msr=eta is not None,
+                                 eta=float("nan") if eta is None else eta, global_step=(e + 1) * 100,
+                                 episode=(e + 1) * 10, success_rate=0.9 if good is not None and e >= good else 0.1))
+        return pd.DataFrame(rows)
+
+    base, later = [1, 1, 2], [3, 2, None]  # MSR arms: 2, 1 evaluations later, and one never (censored)
+    parts = {"adam_msr": pd.concat([evals("dqn", None, base), evals("dqn", 2.0, later)]),
+             "dqn_eta": pd.concat([evals("dqn", eta, later) for eta in (10.0, 0.5, 1.0, 5.0)]),
+             "dqn_steps_only": evals("dqn", 2.0, base), "dqn_terminal_only": evals("dqn", 2.0, later)}
+    for name in parts:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "records.csv.gz").write_bytes(b"")
+    monkeypatch.setattr(analysis, "read_part", lambda part: {"evals": parts[part.name]})
+    out = analysis.eta_sweep(tmp_path, tmp_path, eval_every=100)
+    assert list(out.index.unique("algorithm")) == ["DQN"]  # no Dueling parts: left out
+    arms = ["η = 0.5", "η = 1", "η = 2", "η = 5", "η = 10", "η = 2, steps only", "η = 2, terminal only"]
+    assert list(out.loc["DQN"].index) == arms
+    dqn = out.loc["DQN"]
+    assert dqn.loc["η = 2, steps only", "mean_diff"] == 0 and dqn.loc["η = 2", "mean_diff"] == 150.0  # (200 + 100) / 2
+    assert (dqn.drop("η = 2, steps only")["n"] == 2).all() and (dqn["n_kept"] == 3).all()
+    assert dqn.loc["η = 2", "mean_diff_kept"] > dqn.loc["η = 2", "mean_diff"]  # the censored seed counts as later
+    assert (dqn["p_holm"] >= dqn["p"]).all()
+    with pytest.raises(ValueError, match="study uav_eta"):
+        analysis.eta_sweep(tmp_path / "nothing", tmp_path)
