@@ -13,7 +13,7 @@ from .metrics import bootstrap_ci
 from .records import group_label, labels
 
 __all__ = ["group_label", "seed_matrix", "plot_curves", "plot_eval_curves", "plot_rollout", "plot_reward_series",
-           "plot_uav_rollout", "plot_lunar_rollout"]
+           "plot_uav_rollout", "plot_lunar_rollout", "plot_forest"]
 
 
 def seed_matrix(table: pd.DataFrame, column: str) -> dict[str, np.ndarray]:
@@ -189,3 +189,31 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
     else:
         axes[n_frames].set_title(title)
     return axes
+
+
+def plot_forest(rows: pd.DataFrame, ax=None, xlabel: str = "MSR − baseline, % of the baseline mean",
+                paper_label: str = "the paper's claim"):
+    """A forest plot of paired comparisons, one row each, top to bottom in table order: the mean
+    difference (`diff`) with its CI (`low`, `high`) as a dot and a bar, filled where `significant`
+    (e.g. a Holm-adjusted p < 0.05) and hollow where not, and the paper's value (`paper`, NaN for
+    none) as a red cross. `rows` is indexed by the row labels. Returns the axes."""
+    import matplotlib.pyplot as plt
+
+    missing = [c for c in ("diff", "low", "high", "paper", "significant") if c not in rows]
+    if missing:
+        raise ValueError(f"rows has no column {missing[0]!r}; it needs diff, low, high, paper and significant")
+    ax = ax or plt.gca()
+    y = np.arange(len(rows))[::-1]
+    sig = rows["significant"].to_numpy(dtype=bool)
+    ax.hlines(y, rows["low"], rows["high"], color="C0", lw=2)
+    ax.scatter(rows["diff"][sig], y[sig], color="C0", zorder=3, label="significant (Holm p < 0.05)")
+    ax.scatter(rows["diff"][~sig], y[~sig], facecolor="white", edgecolor="C0", zorder=3, label="not significant")
+    paper = rows["paper"].to_numpy(dtype=float)
+    has = np.isfinite(paper)
+    if has.any():
+        ax.scatter(paper[has], y[has], marker="x", color="C3", s=50, zorder=4, label=paper_label)
+    ax.axvline(0, color="0.5", lw=1)
+    ax.set_yticks(y, [str(label) for label in rows.index])
+    ax.set_xlabel(xlabel)
+    ax.legend(loc="best", fontsize="small")
+    return ax

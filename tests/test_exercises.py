@@ -116,3 +116,36 @@ def test_the_verdict_is_true_or_false_and_shows_nothing_under_the_message(capsys
     wrong = check("04a.1", lambda r, r_prev, eta: np.pi / 2)
     assert right and not wrong and right._ipython_display_() is None
     assert capsys.readouterr().out.count("\n") == 2  # one line each
+
+
+def test_the_capstones_wrong_answers_get_their_hints(capsys):
+    import numpy as np
+
+    from msr_tutorial.metrics import sign_flip_p
+
+    def unsorted_holm(p):  # multiplies in the input's order instead of the sorted one
+        p = np.asarray(p, dtype=float)
+        return np.minimum(1, (len(p) - np.arange(len(p))) * p)
+
+    assert not check("05.1", unsorted_holm)
+    assert "Hint:" in capsys.readouterr().out
+    assert not check("05.1", lambda p: np.minimum(1, len(p) * np.asarray(p)))  # Bonferroni is not Holm
+    assert "expected" in capsys.readouterr().out
+
+    def by_position(base, treated, margin):  # ignores the seeds and the NaN rules
+        return float(np.mean(1 - treated.to_numpy() / base.to_numpy() >= margin))
+
+    assert not check("05.2", by_position)
+    assert "Hint:" in capsys.readouterr().out
+
+    def with_replacement(differences, n, draws, rng):
+        d = np.asarray(differences, dtype=float)
+        return float(np.mean([sign_flip_p(rng.choice(d, n)) < 0.05 for _ in range(draws)]))
+
+    def one_sided_floor(differences, n, draws, rng):  # 1/2^n: claims power at n = 5
+        return 1.0 if n >= 5 else 0.0
+
+    assert not check("05.3", one_sided_floor)
+    assert "the smallest two-sided p with 5 seeds" in capsys.readouterr().out
+    check("05.3", with_replacement)  # may pass: with replacement is close here; it must not raise
+    capsys.readouterr()

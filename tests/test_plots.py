@@ -107,3 +107,24 @@ def test_eval_curves_average_the_seeds_over_global_steps_until_the_first_seed_en
     with pytest.raises(ValueError, match="no column 'hit_rate'"):
         plot_eval_curves(table, "hit_rate")
     plt.close("all")
+
+
+def test_forest_draws_each_row_top_down_filled_where_significant_and_the_papers_value():
+    import matplotlib.pyplot as plt
+
+    from msr_tutorial.plots import plot_forest
+
+    rows = pd.DataFrame({"diff": [10.0, -5.0], "low": [2.0, -12.0], "high": [18.0, 1.0],
+                         "paper": [-20.0, np.nan], "significant": [True, False]}, index=["first", "second"])
+    fig, ax = plt.subplots()
+    plot_forest(rows, ax=ax)
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["first", "second"]
+    assert list(ax.get_yticks()) == [1, 0]  # the first row on top
+    filled, hollow, paper = ax.collections[1:4]
+    assert filled.get_offsets().tolist() == [[10.0, 1.0]] and hollow.get_offsets().tolist() == [[-5.0, 0.0]]
+    assert paper.get_offsets().tolist() == [[-20.0, 1.0]]  # only the row with a paper value
+    segments = ax.collections[0].get_segments()
+    assert [s.tolist() for s in segments] == [[[2.0, 1.0], [18.0, 1.0]], [[-12.0, 0.0], [1.0, 0.0]]]
+    plt.close(fig)
+    with pytest.raises(ValueError, match="no column 'paper'"):
+        plot_forest(rows.drop(columns="paper"))
