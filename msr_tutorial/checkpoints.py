@@ -44,10 +44,13 @@ CHECKPOINT_FORMAT = "msr_tutorial.checkpoint/3"
 ENVELOPE_FORMAT = "msr_tutorial.sha256/1"
 """The checked envelope every checkpoint and model file is written in (see the module docstring)."""
 
-_ARRAYS = ("obs", "episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss")
+_ARRAYS = ("obs",)
 """The Trainer's numpy arrays a checkpoint keeps (as tensors)."""
-_PLAIN = ("global_step", "successes", "rows", "eval_rows", "final_params")
+_PLAIN = ("global_step", "eval_rows", "final_params")
 """The Trainer's plain values a checkpoint keeps (ints, lists, dicts of numbers and strings, tensors)."""
+_LOG_ARRAYS = ("episode_count", "ep_return", "ep_len", "ep_modified", "ep_updates", "ep_loss")
+_LOG_PLAIN = ("successes", "rows")
+"""The same of its `EpisodeLog` (kept beside the Trainer's under "trainer", as in every version 3 file)."""
 _BUFFER = ("obs", "next_obs", "action", "raw_reward", "reward", "terminated")
 """The replay buffer's arrays (its write position and size go beside them)."""
 
@@ -122,7 +125,9 @@ def save_checkpoint(trainer, path: Path) -> None:
     buffer = trainer.buffer
     state = {
         "format": CHECKPOINT_FORMAT, "config": dataclasses.asdict(trainer.config),
-        "trainer": {**{k: _tensor(getattr(trainer, k)) for k in _ARRAYS}, **{k: getattr(trainer, k) for k in _PLAIN}},
+        "trainer": {**{k: _tensor(getattr(trainer, k)) for k in _ARRAYS}, **{k: getattr(trainer, k) for k in _PLAIN},
+                    **{k: _tensor(getattr(trainer.log, k)) for k in _LOG_ARRAYS},
+                    **{k: getattr(trainer.log, k) for k in _LOG_PLAIN}},
         "msr_r_prev": _tensor(trainer.msr.r_prev),
         "buffer": {**{k: _tensor(getattr(buffer, k)) for k in _BUFFER}, "pos": buffer.pos, "size": buffer.size},
         "env": {"arrays": {k: _tensor(v) for k, v in env["arrays"].items()}, "rngs": env["rngs"]},
@@ -165,6 +170,10 @@ def restore(trainer, state: dict, path: Path):
             setattr(trainer, k, state["trainer"][k].numpy())
         for k in _PLAIN:
             setattr(trainer, k, state["trainer"][k])
+        for k in _LOG_ARRAYS:
+            setattr(trainer.log, k, state["trainer"][k].numpy())
+        for k in _LOG_PLAIN:
+            setattr(trainer.log, k, state["trainer"][k])
         trainer.msr.r_prev = state["msr_r_prev"].numpy()
         for k in _BUFFER:
             getattr(trainer.buffer, k)[...] = state["buffer"][k].numpy()

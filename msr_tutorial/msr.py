@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["magnify", "msr_reward", "MSRTransform", "MAX_GAIN"]
+__all__ = ["magnify", "msr_reward", "MSRTransform", "ablate", "MAX_GAIN"]
 
 MAX_GAIN = np.pi / 2 - 1
 """Bound on the relative change: |r* − r'| < (π/2 − 1)·|r'| (from arctan's range)."""
@@ -138,3 +138,23 @@ class MSRTransform:
         stored = np.where(modified, r_star, raw)
         self.r_prev = np.where(done, np.nan, raw)
         return stored, modified
+
+
+def ablate(raw_reward: np.ndarray, stored: np.ndarray, modified: np.ndarray, terminated: np.ndarray,
+           msr_on: str = "all", terminal_scale: float = 1.0, reward_scale: float = 1.0):
+    """The ablations' changes to what `MSRTransform` stores (all off by default: returns its input).
+
+    `msr_on`: "all" (MSR as the paper has it), "steps" (non-terminating transitions only: a
+    terminating one stores its raw reward) or "terminal" (terminating ones only);
+    `terminal_scale`: the stored reward of a terminating transition multiplied by it;
+    `reward_scale`: every stored reward multiplied by it. Returns (stored, modified), as the
+    transform does; the raw reward is not changed.
+    """
+    if msr_on != "all":
+        raw = terminated if msr_on == "steps" else ~terminated
+        stored, modified = np.where(raw, raw_reward, stored), modified & ~raw
+    if terminal_scale != 1.0:
+        stored = np.where(terminated, stored * terminal_scale, stored)
+    if reward_scale != 1.0:
+        stored = stored * reward_scale
+    return stored, modified

@@ -21,12 +21,12 @@ import torch
 from .config import Config
 from .dqn import DQN, linear_epsilon
 from .envs import make_env, success_of
-from .msr import MSRTransform
+from .msr import MSRTransform, ablate
 from .records import frame
 from .replay import ReplayBuffer
 from .rng import AgentRandom
 
-__all__ = ["Trainer", "Diverged", "torch_settings", "check_memory", "memory_needed", "memory_available",
+__all__ = ["Trainer", "EpisodeLog", "Diverged", "torch_settings", "check_memory", "memory_needed", "memory_available",
            "format_size", "ROW_MEMORY"]
 
 
@@ -54,12 +54,7 @@ class Trainer:
         self.rand = AgentRandom(seeds)
         self.obs = _float32(self.env.reset(seed=seeds)[0])
         self.global_step = 0
-        self.episode_count = np.zeros(n, np.int64)
-        # The running episode's sums, per agent.
-        self.ep_return, self.ep_loss = np.zeros(n), np.zeros(n)
-        self.ep_len, self.ep_modified, self.ep_updates = (np.zeros(n, np.int64) for _ in range(3))
-        self.successes: list[list[bool]] = [[] for _ in range(n)]
-        self.rows: list[dict] = []
+        self.log = EpisodeLog(c, self.specs)  # the running episodes and the record table's rows
         self.eval_rows: list[dict] = []  # greedy evaluations during training (config.eval_every)
         self.final_params: dict[int, list[torch.Tensor]] = {}  # weights when the agent finished
         self._eval_env = None  # the envs of the evaluations during training, made once (`_evaluate`)
@@ -82,13 +77,8 @@ class Trainer:
 
         # 3. MSR (eq. 8-13): the reward to store. The raw reward is untouched and kept for metrics.
         stored, modified = self.msr(reward, done)
-        if c.msr_on != "all":  # the ablation: MSR on non-terminating (steps) or terminating transitions only
-            raw = terminated if c.msr_on == "steps" else ~terminated
-            stored, modified = np.where(raw, reward, stored), modified & ~raw
-        if c.terminal_scale != 1.0:  # the ablation: stored terminal rewards scaled instead
-            stored = np.where(terminated, stored * c.terminal_scale, stored)
-        if c.reward_scale != 1.0:  # the ablation: every stored reward scaled
-            stored = stored * c.reward_scale
+        stored, modified = ablate(reward, stored, modified, terminated, c.msr_on, c.terminal_scale,
+                                  c.reward_scale)  # the ablations (msr.ablate): off by default
 
         # 4. Store the transition; only `terminated` stops bootstrapping (a time limit does not).
         self.buffer.add(self.obs, actions, reward, stored, next_obs, terminated)
@@ -101,20 +91,18 @@ class Trainer:
             loss = self.dqn.update(self.buffer.sample(idx))
             if not np.isfinite(loss).all():  # NaN or inf: the weights have overflowed, and stay so
                 raise Diverged(self, loss)
-            self.ep_loss += loss
-            self.ep_updates += 1
+            self.log.add_loss(loss)
 
         # 6. Every C steps, θ⁻ ← θ.
         if self.global_step % c.target_update_interval == 0:
             self.dqn.sync_target()
 
         # 7. Record finished episodes and start new ones where an episode ended.
-        self.ep_return += reward
-        self.ep_len += 1
-        self.ep_modified += modified
+        self.log.add_step(reward, modified)
         finished = np.flatnonzero(done)
         if finished.size:
-            self._record(finished, success_of(info, self.n_agents), epsilon)
+            for i in self.log.finish(finished, success_of(info, self.n_agents), epsilon, self.global_step):
+                self.final_params[i] = self.dqn.q_network.agent_params(i)  # its last episode: its weights
             next_obs = _float32(self.env.reset(options={"reset_mask": done})[0])
         self.obs = next_obs
 
@@ -122,30 +110,6 @@ class Trainer:
         if c.eval_every and self.global_step % c.eval_every == 0:
             self._evaluate()
         return finished
-
-    def _record(self, finished: np.ndarray, success: np.ndarray, epsilon: float) -> None:
-        """Append one record-table row per agent in `finished` (until it has its episodes)."""
-        for i in finished:
-            if self.episode_count[i] >= self.config.episodes:
-                continue
-            self.episode_count[i] += 1
-            if self.episode_count[i] == self.config.episodes:
-                self.final_params[int(i)] = self.dqn.q_network.agent_params(i)
-            history = self.successes[i]
-            history.append(bool(success[i]))
-            spec, updates = self.specs[i], self.ep_updates[i]
-            self.rows.append({
-                "agent": spec["agent"], "seed": spec["seed"], "algo": self.config.algo,
-                "msr": spec["msr"], "eta": spec["eta"], "episode": int(self.episode_count[i]),
-                "raw_return": float(self.ep_return[i]), "steps": int(self.ep_len[i]),
-                "success": bool(success[i]), "avg_raw_reward": float(self.ep_return[i] / self.ep_len[i]),
-                "hit_rate": sum(history[-100:]) / 100, "msr_modified": int(self.ep_modified[i]),
-                "epsilon": float(epsilon),
-                "td_loss": float(self.ep_loss[i] / updates) if updates else float("nan"),
-                "global_step": self.global_step,
-            })
-        for acc in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates, self.ep_loss):
-            acc[finished] = 0
 
     def _evaluate(self) -> None:
         """Append a greedy evaluation of every agent still training to `eval_rows`.
@@ -177,13 +141,22 @@ class Trainer:
         return frame(sorted(self.eval_rows, key=lambda r: (order[r["agent"]], r["global_step"])), EVALS_COLUMNS)
 
     @property
+    def episode_count(self) -> np.ndarray:
+        """Episodes each agent has finished (int64 [n_agents]; `log.episode_count`)."""
+        return self.log.episode_count
+
+    @property
+    def rows(self) -> list[dict]:
+        """The record table's rows so far, in the order the episodes ended (`log.rows`)."""
+        return self.log.rows
+
+    @property
     def done(self) -> bool:
-        return bool(np.all(self.episode_count >= self.config.episodes))
+        return self.log.done
 
     def table(self):
         """The record table so far (a DataFrame), rows in agent order, then by episode."""
-        order = {s["agent"]: k for k, s in enumerate(self.specs)}
-        return frame(sorted(self.rows, key=lambda r: (order[r["agent"]], r["episode"])))
+        return self.log.table()
 
     def run(self, callbacks=(), progress: bool = True, checkpoint=None):
         """Step until every agent has `config.episodes` episodes; returns the record table.
@@ -212,6 +185,68 @@ class Trainer:
         finally:
             bar.close()
         return self.table()
+
+
+class EpisodeLog:
+    """The record table as it is written: each agent's running episode (its sums of raw reward,
+    steps, MSR rewrites and TD loss) and, when it ends, one row (`records.COLUMNS`) until the agent
+    has `config.episodes` of them. `Trainer.step` feeds it; checkpoints save and restore its arrays."""
+
+    def __init__(self, config: Config, specs: list[dict]):
+        self.config, self.specs = config, specs
+        n = len(specs)
+        self.episode_count = np.zeros(n, np.int64)
+        self.ep_return, self.ep_loss = np.zeros(n), np.zeros(n)
+        self.ep_len, self.ep_modified, self.ep_updates = (np.zeros(n, np.int64) for _ in range(3))
+        self.successes: list[list[bool]] = [[] for _ in range(n)]
+        self.rows: list[dict] = []
+
+    def add_step(self, raw_reward: np.ndarray, modified: np.ndarray) -> None:
+        """One step of every agent's running episode."""
+        self.ep_return += raw_reward
+        self.ep_len += 1
+        self.ep_modified += modified
+
+    def add_loss(self, loss: np.ndarray) -> None:
+        """One gradient step's TD loss [n_agents]."""
+        self.ep_loss += loss
+        self.ep_updates += 1
+
+    def finish(self, finished: np.ndarray, success: np.ndarray, epsilon: float, global_step: int) -> list[int]:
+        """End the episodes of the agents in `finished`: a row each (while the agent still has
+        episodes to go), and fresh sums. Returns the agents whose last episode this was."""
+        last = []
+        for i in finished:
+            if self.episode_count[i] >= self.config.episodes:
+                continue
+            self.episode_count[i] += 1
+            if self.episode_count[i] == self.config.episodes:
+                last.append(int(i))
+            history = self.successes[i]
+            history.append(bool(success[i]))
+            spec, updates = self.specs[i], self.ep_updates[i]
+            self.rows.append({
+                "agent": spec["agent"], "seed": spec["seed"], "algo": self.config.algo,
+                "msr": spec["msr"], "eta": spec["eta"], "episode": int(self.episode_count[i]),
+                "raw_return": float(self.ep_return[i]), "steps": int(self.ep_len[i]),
+                "success": bool(success[i]), "avg_raw_reward": float(self.ep_return[i] / self.ep_len[i]),
+                "hit_rate": sum(history[-100:]) / 100, "msr_modified": int(self.ep_modified[i]),
+                "epsilon": float(epsilon),
+                "td_loss": float(self.ep_loss[i] / updates) if updates else float("nan"),
+                "global_step": global_step,
+            })
+        for acc in (self.ep_return, self.ep_len, self.ep_modified, self.ep_updates, self.ep_loss):
+            acc[finished] = 0
+        return last
+
+    @property
+    def done(self) -> bool:
+        return bool(np.all(self.episode_count >= self.config.episodes))
+
+    def table(self):
+        """The record table so far (a DataFrame), rows in agent order, then by episode."""
+        order = {s["agent"]: k for k, s in enumerate(self.specs)}
+        return frame(sorted(self.rows, key=lambda r: (order[r["agent"]], r["episode"])))
 
 
 class Diverged(ValueError):

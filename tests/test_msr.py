@@ -116,3 +116,22 @@ def test_eta_and_sigma_are_numbers_not_bools():
     for kwargs in ({"eta": True}, {"eta": 2.0, "sigma": True}):
         with pytest.raises(ValueError, match="must be finite and > 0"):
             msr_reward(10.0, 1.0, **kwargs)
+
+
+def test_ablate_is_the_identity_by_default_and_each_ablation_changes_only_its_part():
+    from msr_tutorial.msr import ablate
+
+    raw = np.array([0.1, -0.2, 10.0, -10.0])
+    stored = np.array([0.15, -0.1, 15.5, -6.4])  # as if MSR rewrote every one
+    modified = np.ones(4, bool)
+    terminated = np.array([False, False, True, True])
+    s, m = ablate(raw, stored, modified, terminated)
+    assert s is stored and m is modified  # off: nothing touched, nothing copied
+    s, m = ablate(raw, stored, modified, terminated, msr_on="steps")
+    assert s.tolist() == [0.15, -0.1, 10.0, -10.0] and m.tolist() == [True, True, False, False]
+    s, m = ablate(raw, stored, modified, terminated, msr_on="terminal")
+    assert s.tolist() == [0.1, -0.2, 15.5, -6.4] and m.tolist() == [False, False, True, True]
+    s, _ = ablate(raw, raw, ~modified, terminated, terminal_scale=1.5)
+    assert s.tolist() == [0.1, -0.2, 15.0, -15.0]
+    s, _ = ablate(raw, raw, ~modified, terminated, reward_scale=2.0)
+    assert s.tolist() == (raw * 2).tolist()
