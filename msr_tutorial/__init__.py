@@ -20,7 +20,7 @@ from .msr import magnify, msr_reward  # noqa: E402
 from .records import frame, provenance, read_records, select, write_records  # noqa: E402
 from .runs import train  # noqa: E402
 
-__all__ = ["envs", "kernels", "data_path", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
+__all__ = ["envs", "kernels", "data_path", "quick", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
            "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward", "summarize"]
 __version__ = "0.1.0"
 
@@ -35,3 +35,11 @@ def data_path(*parts: str) -> Path:
     from . import manifest
 
     return manifest.check(DATA.joinpath(*parts), DATA)
+
+
+def quick() -> bool:
+    """True in quick mode: the environment variable MSR_QUICK=1, which `make test` sets. The
+    notebooks' live training cells then train a short version, so the tests take minutes."""
+    import os
+
+    return os.environ.get("MSR_QUICK") == "1"

@@ -402,7 +402,9 @@ def eta_playground(etas=None, n_seeds: int | None = None, algo: str = "dqn", epi
     import matplotlib.pyplot as plt
     from IPython.display import display
 
-    quick = os.environ.get("MSR_QUICK") == "1"
+    from . import quick
+
+    quick = quick()
     defaults = PLAYGROUND_QUICK if quick else {"etas": PLAYGROUND_ETAS, "n_seeds": PLAYGROUND_SEEDS,
                                                 "episodes": PLAYGROUND_EPISODES}
     etas = defaults["etas"] if etas is None else etas
