@@ -192,11 +192,12 @@ def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str =
 
 
 def plot_forest(rows: pd.DataFrame, ax=None, xlabel: str = "MSR − baseline, % of the baseline mean",
-                paper_label: str = "the paper's claim"):
+                paper_label: str = "the paper's claim", legend: str | None = "best"):
     """A forest plot of paired comparisons, one row each, top to bottom in table order: the mean
     difference (`diff`) with its CI (`low`, `high`) as a dot and a bar, filled where `significant`
     (e.g. a Holm-adjusted p < 0.05) and hollow where not, and the paper's value (`paper`, NaN for
-    none) as a red cross. `rows` is indexed by the row labels. Returns the axes."""
+    none) as a red cross. `rows` is indexed by the row labels; `legend`: its location, None for
+    none. Returns the axes."""
     import matplotlib.pyplot as plt
 
     missing = [c for c in ("diff", "low", "high", "paper", "significant") if c not in rows]
@@ -215,5 +216,6 @@ def plot_forest(rows: pd.DataFrame, ax=None, xlabel: str = "MSR − baseline, % 
     ax.axvline(0, color="0.5", lw=1)
     ax.set_yticks(y, [str(label) for label in rows.index])
     ax.set_xlabel(xlabel)
-    ax.legend(loc="best", fontsize="small")
+    if legend is not None:
+        ax.legend(loc=legend, fontsize="small")
     return ax
