@@ -20,8 +20,9 @@ from .msr import magnify, msr_reward  # noqa: E402
 from .records import frame, provenance, read_records, select, write_records  # noqa: E402
 from .runs import train  # noqa: E402
 
-__all__ = ["envs", "kernels", "data_path", "quick", "magnify", "msr_reward", "Config", "train", "read_records", "write_records",
-           "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward", "summarize"]
+__all__ = ["envs", "kernels", "data_path", "quick", "magnify", "msr_reward", "Config", "train", "read_records",
+           "write_records", "select", "frame", "provenance", "hit_rate", "convergence_episode", "average_reward",
+           "summarize"]
 __version__ = "0.1.0"
 
 DATA = Path(__file__).resolve().parent.parent / "data"

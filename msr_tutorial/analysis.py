@@ -467,7 +467,9 @@ def eta_sweep(folder: str | os.PathLike = "data/uav_eta", mechanism_folder: str 
         return float(label.split("η=")[1].rstrip(")"))
 
     frames = {}
-    for algo, name in (("dqn", "DQN"), ("dueling", "Dueling DQN")):
+    from .config import ALGO_NAMES
+
+    for algo, name in ((a, ALGO_NAMES[a]) for a in ("dqn", "dueling")):
         parts = [f"{algo}_eta", f"{algo}_steps_only", f"{algo}_terminal_only"]
         if not all((folder / part / "records.csv.gz").is_file() for part in parts):
             continue

@@ -19,10 +19,12 @@ import numpy as np
 from . import checks
 from .envs import ENV_IDS
 
-__all__ = ["Config", "PRESETS", "ALGOS", "UPDATES", "OPTIMIZERS", "MSR_ON", "agent_name", "field_docs"]
+__all__ = ["Config", "PRESETS", "ALGOS", "ALGO_NAMES", "UPDATES", "OPTIMIZERS", "MSR_ON", "agent_name", "field_docs"]
 
 ALGOS = ("dqn", "double", "dueling")
 """Algorithm names: DQN (eq. 4), Double DQN (eq. 5), Dueling DQN (eq. 6, DQN target)."""
+ALGO_NAMES = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}
+"""Each algorithm's name in tables, figures and setting labels (`records.group_label`)."""
 UPDATES = ("fast", "autograd")
 """How `dqn.DQN.update` takes its gradient step: hand-written backward + fused Adam, or autograd."""
 OPTIMIZERS = ("adam", "sgd")

@@ -273,7 +273,9 @@ def select(table: pd.DataFrame, **where) -> pd.DataFrame:
 
 def group_label(algo: str, msr: bool, eta: float) -> str:
     """'DQN', 'DQN + MSR (η=2)', 'Double DQN + MSR (η=0.5)', ...: one label per setting."""
-    name = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}.get(algo, algo)
+    from .config import ALGO_NAMES
+
+    name = ALGO_NAMES.get(algo, algo)
     return f"{name} + MSR (η={eta:g})" if msr else name
 
 

@@ -8,14 +8,13 @@ differences) is `playground_run`, a plain function; `eta_playground` wires a Tra
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from . import checks
-from .config import Config
+from .config import ALGO_NAMES, Config
 from .metrics import convergence_by_group, paired_comparison, summarize
 from .msr import MAX_GAIN, magnify, msr_reward
 from .plots import plot_curves
@@ -187,7 +186,6 @@ MAX_ETAS = 6
 """At most this many η values in one playground run (each adds a group of agents to the batch)."""
 MAX_PLAYGROUND_SEEDS = 20
 """At most this many seeds (the exact sign-flip test takes at most 20 pairs)."""
-ALGO_NAMES = {"dqn": "DQN", "double": "Double DQN", "dueling": "Dueling DQN"}
 
 
 def parse_etas(text) -> tuple[float, ...]:
