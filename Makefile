@@ -48,8 +48,8 @@ check: $(STAMP)
 strip-notebooks: $(STAMP)
 	$(PY) -m msr_tutorial.nbclean $(wildcard notebooks/*.ipynb notebooks/*/*.ipynb)
 
-# The exercise cells of every notebook and notebooks/solutions/ are written from msr_tutorial/exercises.py
-# (a test checks that they match it).
+# The exercise cells of every notebook and notebooks/solutions/ are written from msr_tutorial/exercises/
+# (one module per notebook; a test checks that the notebooks match it).
 exercises: $(STAMP)
 	$(PY) -m msr_tutorial.exercises $(wildcard notebooks/[0-9]*.ipynb)
 

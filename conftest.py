@@ -13,6 +13,11 @@ test's cluster; the browser tests; those that bind the viewer's default ports; t
 
 import pytest
 
+collect_ignore_glob = ["notebooks/solutions/*.ipynb"]
+"""The solutions notebooks are written from `msr_tutorial/exercises/` (`make exercises`), and every
+solution already runs against its check in tests/test_exercises.py: nbval does not run them again
+(a test checks that the committed ones hold exactly today's solutions)."""
+
 WHOLE_FILES = {"test_reference.py": "its module fixture trains every case again in a subprocess",
                "test_record.py": "its module fixtures record three runs"}
 """Test files whose module-scoped fixtures are costly: one worker runs each whole (a fixture of a

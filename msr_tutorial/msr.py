@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["magnify", "msr_reward", "MSRTransform", "ablate", "MAX_GAIN"]
+__all__ = ["magnify", "saltation_x", "msr_reward", "msr_episode", "MSRTransform", "ablate", "MAX_GAIN"]
 
 MAX_GAIN = np.pi / 2 - 1
 """Bound on the relative change: |r* − r'| < (π/2 − 1)·|r'| (from arctan's range)."""
@@ -54,17 +54,33 @@ def magnify(x, eta):
     return out.item() if out.ndim == 0 else out
 
 
-def _msr(r_t: np.ndarray, r_prev: np.ndarray, eta: np.ndarray, sigma: float):
-    """Core of Algorithm 1 on validated float64 arrays; returns (r*, modified mask)."""
-    first = np.isnan(r_prev)
-    prev = np.where(first, r_t, r_prev)  # first step: no previous reward, so no saltation
+def _x(r_t: np.ndarray, prev: np.ndarray, sigma: float):
+    """x = ρ + λ of eq. 8–12 on validated float64 arrays; returns (x, λ, r'_t)."""
     rp_t, rp_prev = r_t + sigma, prev + sigma
     lam = np.sign(r_t - prev)
     num = rp_t - rp_prev
     den = np.minimum(np.abs(rp_t), np.abs(rp_prev))
     with np.errstate(divide="ignore", invalid="ignore"):
         rho = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.sign(num) * np.inf)
-    x = rho + lam  # ±inf where a shifted reward is exactly 0; arctan(±inf) = ±π/2 stays finite
+    return rho + lam, lam, rp_t  # x = ±inf where a shifted reward is exactly 0
+
+
+def saltation_x(r_t, r_prev, sigma: float = 1e-8):
+    """The saltation measure x = ρ + λ of eq. 8–12: ρ = (r'_t − r'_prev) / min(|r'_t|, |r'_prev|)
+    with r' = r + σ, λ = sgn(r_t − r_prev). MSR rewrites a step where |x| > η. ±inf where a
+    shifted reward is exactly 0; NaN where `r_prev` is NaN (an episode's first step). Floats or
+    arrays (a float for scalar inputs)."""
+    sigma = float(_check_positive(sigma, "sigma"))
+    r_t_arr, r_prev_arr = _numbers(r_t, "r_t"), _numbers(r_prev, "r_prev")
+    x = _x(r_t_arr, r_prev_arr, sigma)[0]
+    return x.item() if x.ndim == 0 else x
+
+
+def _msr(r_t: np.ndarray, r_prev: np.ndarray, eta: np.ndarray, sigma: float):
+    """Core of Algorithm 1 on validated float64 arrays; returns (r*, modified mask)."""
+    first = np.isnan(r_prev)
+    prev = np.where(first, r_t, r_prev)  # first step: no previous reward, so no saltation
+    x, lam, rp_t = _x(r_t, prev, sigma)  # arctan(±inf) = ±π/2 stays finite
     modified = ((x > eta) | (x < -eta)) & ~first
     f = np.arctan(np.where(modified, x, 0.0) * (np.pi / 2) / eta)
     r_star = np.where(modified, rp_t + (f - lam) * np.abs(rp_t), r_t)
@@ -102,6 +118,14 @@ def msr_reward(r_t, r_prev, eta, sigma: float = 1e-8, *, return_mask: bool = Fal
     if r_star.ndim == 0:
         r_star, modified = r_star.item(), bool(modified)
     return (r_star, modified) if return_mask else r_star
+
+
+def msr_episode(rewards, eta, sigma: float = 1e-8, *, return_mask: bool = False):
+    """The rewards MSR stores for one episode's raw rewards, in order: each step against the one
+    before it, the first against nothing (so it passes). `msr_reward(r, r_prev, eta)` with r_prev
+    = [NaN, r_0, …, r_{T−2}]; the same keywords and returns."""
+    r = _numbers(rewards, "rewards").reshape(-1)
+    return msr_reward(r, np.r_[np.nan, r[:-1]], eta, sigma, return_mask=return_mask)
 
 
 class MSRTransform:

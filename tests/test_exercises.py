@@ -149,3 +149,33 @@ def test_the_capstones_wrong_answers_get_their_hints(capsys):
     assert "the smallest two-sided p with 5 seeds" in capsys.readouterr().out
     check("05.3", with_replacement)  # may pass: with replacement is close here; it must not raise
     capsys.readouterr()
+
+
+def test_a_stub_keeps_imports_signatures_and_docstrings_and_raises_in_every_function():
+    from msr_tutorial.exercises._base import solution_source, stub_of
+
+    solution = '''import math
+
+def helper(x):
+    return x + 1
+
+def answer(a, b=2):
+    """The docstring stays."""
+    total = helper(a) * b
+    return math.sqrt(total)'''
+    stub, name = stub_of(solution)
+    assert name == "answer"
+    assert stub == '''import math
+
+def helper(x):
+    raise NotImplementedError("write helper")
+
+def answer(a, b=2):
+    """The docstring stays."""
+    raise NotImplementedError("write answer")'''
+    source = "x = 1\n# solution 09.1\n" + solution + "\n# end solution 09.1\n"
+    assert solution_source(source, "09.1") == solution
+    with pytest.raises(ValueError, match="no '# solution 09.2'"):
+        solution_source(source, "09.2")
+    with pytest.raises(ValueError, match="must define a function"):
+        stub_of("import math")
