@@ -135,3 +135,23 @@ def test_ablate_is_the_identity_by_default_and_each_ablation_changes_only_its_pa
     assert s.tolist() == [0.1, -0.2, 15.0, -15.0]
     s, _ = ablate(raw, raw, ~modified, terminated, reward_scale=2.0)
     assert s.tolist() == (raw * 2).tolist()
+
+
+def test_saltation_x_is_rho_plus_lambda_and_msr_rewrites_exactly_where_it_exceeds_eta():
+    from msr_tutorial.msr import msr_episode, saltation_x
+
+    rng = np.random.default_rng(4)
+    r_t, r_prev = rng.normal(0, 1, 200) * 10 ** rng.integers(-2, 3, 200), rng.normal(0, 1, 200)
+    rp_t, rp_prev = r_t + 1e-8, r_prev + 1e-8
+    by_hand = (rp_t - rp_prev) / np.minimum(np.abs(rp_t), np.abs(rp_prev)) + np.sign(r_t - r_prev)
+    x = saltation_x(r_t, r_prev)
+    assert np.allclose(x, by_hand, rtol=1e-12)
+    _, modified = msr_reward(r_t, r_prev, 2.0, return_mask=True)
+    assert (modified == (np.abs(x) > 2.0)).all()
+    assert saltation_x(-1.0, -0.064) == pytest.approx(-15.625, rel=1e-6)  # the maze crash of notebook 00
+    assert np.isnan(saltation_x(1.0, np.nan))  # an episode's first step: nothing to compare with
+    with pytest.raises(ValueError, match="sigma"):
+        saltation_x(1.0, 0.5, sigma=0)
+    episode = np.array([0.1, 0.1, 10.0, -0.2])
+    assert np.array_equal(msr_episode(episode, 2.0), msr_reward(episode, np.r_[np.nan, episode[:-1]], 2.0))
+    assert msr_episode(episode, 2.0)[0] == 0.1  # the first step passes
