@@ -141,7 +141,7 @@ def test_saltation_x_is_rho_plus_lambda_and_msr_rewrites_exactly_where_it_exceed
     from msr_tutorial.msr import msr_episode, saltation_x
 
     rng = np.random.default_rng(4)
-    r_t, r_prev = rng.normal(0, 1, 200) * 10 ** rng.integers(-2, 3, 200), rng.normal(0, 1, 200)
+    r_t, r_prev = rng.normal(0, 1, 200) * 10.0 ** rng.integers(-2, 3, 200), rng.normal(0, 1, 200)
     rp_t, rp_prev = r_t + 1e-8, r_prev + 1e-8
     by_hand = (rp_t - rp_prev) / np.minimum(np.abs(rp_t), np.abs(rp_prev)) + np.sign(r_t - r_prev)
     x = saltation_x(r_t, r_prev)
