@@ -9,7 +9,9 @@ A notebook saved after a run carries, besides its outputs:
   text form is a raw repr such as `VBox(children=(HTML(value=''), <rerun_notebook.Viewer ...>))`;
 - rerun_notebook's announcement of its asset server in the cell that first imported it;
 - `outputs` and `execution_count` on markdown cells, which nbformat does not allow (ruff refuses
-  such a notebook).
+  such a notebook);
+- a kernelspec other than the one `make lab` registers (`KERNELSPEC`): JupyterLab rewrites it as
+  the notebook opens, so the notebook opens "modified" and asks to be saved on close.
 
 `clean` removes exactly these (content and every other output stay as they are), `problems` names
 them; `python -m msr_tutorial.nbclean [--check] FILE.ipynb ...` cleans files in place (`make
@@ -26,6 +28,8 @@ import sys
 from pathlib import Path
 
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
+KERNELSPEC = {"display_name": "Python (msr-tutorial)", "language": "python", "name": "msr-tutorial"}
+"""The kernel `make lab` registers (`ipykernel install --name msr-tutorial --display-name ...`)."""
 ASSET_SERVER_LINE = re.compile(r"^(Starting asset server due to RERUN_NOTEBOOK_ASSET=.*|Loading assets into memory…|"
                                r"Serving rerun notebook assets at http://\S+)\n?$")
 
@@ -44,6 +48,9 @@ def problems(nb: dict) -> list[str]:
     found = []
     if "widgets" in nb.get("metadata", {}):
         found.append("metadata.widgets: saved widget state")
+    kernelspec = nb.get("metadata", {}).get("kernelspec")
+    if kernelspec != KERNELSPEC:
+        found.append(f"metadata.kernelspec: {kernelspec} (not the registered {KERNELSPEC})")
     for i, cell in enumerate(nb.get("cells", [])):
         if cell.get("cell_type") != "code":
             extra = sorted({"outputs", "execution_count"} & set(cell))
@@ -62,9 +69,11 @@ def problems(nb: dict) -> list[str]:
 
 
 def clean(nb: dict) -> dict:
-    """`nb` without saved widget state, widget outputs, asset-server lines and markdown outputs."""
+    """`nb` without saved widget state, widget outputs, asset-server lines and markdown outputs, with
+    the registered kernelspec."""
     nb = json.loads(json.dumps(nb))
     nb.get("metadata", {}).pop("widgets", None)
+    nb.setdefault("metadata", {})["kernelspec"] = dict(KERNELSPEC)
     for cell in nb.get("cells", []):
         if cell.get("cell_type") != "code":
             cell.pop("outputs", None)

@@ -37,12 +37,28 @@ def test_clean_removes_only_what_is_live():
           "cells": [{"cell_type": "markdown", "id": "m", "metadata": {}, "outputs": [], "source": ["# title"]},
                     {"cell_type": "code", "id": "c", "metadata": {}, "execution_count": 3, "source": ["show(x)"],
                      "outputs": [noise, only_noise, view, picture]}]}
-    assert len(problems(nb)) == 5
+    assert len(problems(nb)) == 6  # the kernelspec too: it lacks the registered display name
     out = clean(nb)
     assert problems(out) == [] and clean(out) == out
-    assert out["metadata"] == {"kernelspec": {"name": "msr-tutorial"}}
+    from msr_tutorial.nbclean import KERNELSPEC
+
+    assert out["metadata"] == {"kernelspec": KERNELSPEC}
     assert out["cells"][0] == {"cell_type": "markdown", "id": "m", "metadata": {}, "source": ["# title"]}
     code = out["cells"][1]
     assert code["outputs"] == [{**noise, "text": ["made by: make data\n"]}, picture]
     assert code["source"] == ["show(x)"] and code["execution_count"] == 3
     assert dumps(out).endswith("}\n")
+
+
+def test_every_notebook_names_the_kernel_make_lab_registers():
+    """Else JupyterLab rewrites the kernelspec as the notebook opens: it opens "modified"."""
+    from msr_tutorial import doctor
+    from msr_tutorial.nbclean import KERNELSPEC
+
+    assert doctor.KERNEL == KERNELSPEC["name"]
+    assert f"'{KERNELSPEC['display_name']}'" in doctor.KERNEL_INSTALL
+    assert f'--name $(KERNEL) --display-name "{KERNELSPEC["display_name"]}"' in (ROOT / "Makefile").read_text()
+    nb = {"metadata": {"kernelspec": {"display_name": "msr-tutorial", "language": "python", "name": "msr-tutorial"}},
+          "cells": []}
+    assert any("kernelspec" in p for p in problems(nb))
+    assert clean(nb)["metadata"]["kernelspec"] == KERNELSPEC and not problems(clean(nb))
