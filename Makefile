@@ -9,7 +9,7 @@ KERNEL := msr-tutorial
 WHEELHOUSE ?=
 OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
 
-.PHONY: lab test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
+.PHONY: lab lab-settings test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
 venv: $(STAMP)
@@ -19,7 +19,16 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m pip install --quiet $(OFFLINE) -r environment.txt
 	$(PY) -m pip install --quiet $(OFFLINE) --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (msr-tutorial)"
+	$(MAKE) --no-print-directory lab-settings
 	touch $(STAMP)
+
+# JupyterLab's defaults for this venv: no "get notified about Jupyter news?" toast over the outputs,
+# no update check (a room without internet; JupyterLab's overrides.json, the app-wide settings).
+LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.json
+lab-settings:
+	mkdir -p $(dir $(LAB_SETTINGS))
+	printf '%s\n' '{"@jupyterlab/apputils-extension:notification": {"fetchNews": "false", "checkForUpdates": false}}' \
+		> $(LAB_SETTINGS)
 
 # --allow-root only where make runs as root (containers, course VMs).
 lab: $(STAMP)
