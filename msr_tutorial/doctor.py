@@ -69,6 +69,12 @@ DATA_FILES = {
     "lunar_study": [f"{p}/{f}" for p in ("dqn", "eta_sweep") for f in ("config.json", "records.csv.gz",
                                                                         "evals.csv.gz", "greedy_eval.csv.gz")]
                    + ["dqn/models/dqn_s3.pt"],
+    "confirm": ["PREREGISTRATION.md"] + [f"{p}/{f}" for p in ("dqn", "double", "dueling")
+                                         for f in ("config.json", "records.csv.gz", "evals.csv.gz")],
+    "mechanism": [f"{o}_{a}/{f}" for o in ("adam", "adam_lr155", "sgd") for a in ("msr", "terminal", "scaled")
+                  for f in ("config.json", "records.csv.gz", "evals.csv.gz")],
+    "uav_eta": [f"{a}_{p}/{f}" for a in ("dqn", "dueling") for p in ("eta", "steps_only", "terminal_only")
+                for f in ("config.json", "records.csv.gz", "evals.csv.gz")],
 }
 """{folder of data/: the files in it the notebooks open by name}. Every other file there is checked too."""
 
