@@ -42,7 +42,8 @@ def test_the_command_line():
                           timeout=120, env={**env, "RERUN_NOTEBOOK_ASSET": URL}, cwd=ROOT)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert f"FAIL rerun viewer assets: RERUN_NOTEBOOK_ASSET={URL}" in proc.stdout
-    assert proc.stdout.splitlines()[-1] == "1 of 13 checks failed: rerun viewer assets"
+    total = 3 + len(doctor.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, reproducibility
+    assert proc.stdout.splitlines()[-1] == f"1 of {total} checks failed: rerun viewer assets"
 
 
 def test_report_exits_1_when_a_check_fails():
