@@ -69,7 +69,7 @@ DATA_FILES = {
     "lunar_study": [f"{p}/{f}" for p in ("dqn", "eta_sweep") for f in ("config.json", "records.csv.gz",
                                                                         "evals.csv.gz", "greedy_eval.csv.gz")]
                    + ["dqn/models/dqn_s3.pt"],
-    "confirm": ["PREREGISTRATION.md"] + [f"{p}/{f}" for p in ("dqn", "double", "dueling")
+    "confirm": ["PREREGISTRATION.md"] + [f"{p}/{f}" for p in ("dqn", "double", "dueling", "lunar")
                                          for f in ("config.json", "records.csv.gz", "evals.csv.gz")],
     "mechanism": [f"{o}_{a}/{f}" for o in ("adam", "adam_lr155", "sgd") for a in ("msr", "terminal", "scaled")
                   for f in ("config.json", "records.csv.gz", "evals.csv.gz")],
