@@ -10,7 +10,7 @@ Screenshots (tests/browser/screenshots/):
   Train (quick mode: η = 2, 2 seeds, 200 episodes), `02_playground.png` the whole widget after;
   asserted: nothing trained before the press, the plot changes (the curves appear), the progress
   bar fills, the E_c table and the paired table appear, and the button is enabled again.
-- `00_doctor.png`: notebook 00's first code cell, `doctor.report()`; asserted: all 13 checks passed
+- `00_doctor.png`: notebook 00's first code cell, `doctor.report()`; asserted: all of its checks passed (one line per data/ folder: their number follows doctor.DATA_FILES)
   in the browser's kernel.
 - `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
@@ -304,7 +304,10 @@ def test_00_doctor_and_an_exercise(page, lab):
     run_all(p, "00")
     doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
     wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
-    assert "all 13 checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
+    from msr_tutorial import doctor as checklist
+
+    total = 3 + len(checklist.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, repro
+    assert f"all {total} checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"))
     student_solves_an_exercise(p)
     assert page.own_errors() == []
