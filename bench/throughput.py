@@ -44,7 +44,9 @@ LEARNING_STARTS = 500
 
 def config(env: str, n: int) -> Config:
     """The env's study preset, shortened: learning and the ε decay end after LEARNING_STARTS."""
-    return Config.for_env(env, seeds=tuple(range(n)), episodes=10**9, hidden=HIDDEN[env], msr=True,
+    # episodes: more than any timing reaches (the run never ends), and few enough that the trainer
+    # accepts it: it checks that the record table of `episodes` rows an agent fits the memory
+    return Config.for_env(env, seeds=tuple(range(n)), episodes=10_000, hidden=HIDDEN[env], msr=True,
                           learning_starts=LEARNING_STARTS, eps_decay_steps=LEARNING_STARTS, checkpoint_every=0,
                           threads=THREADS)
 
