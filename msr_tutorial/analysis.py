@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from . import checks
+from .config import ALGO_NAMES
 from .metrics import (
     average_reward_by_group,
     censored_comparison,
@@ -409,6 +410,14 @@ def _base_and_msr(table: pd.DataFrame) -> tuple[str, str]:
     return base[0], next(s for s in names if s != base[0])
 
 
+def _greedy_steps(part: Path, rename: str | None = None) -> pd.DataFrame:
+    """A part's greedy E_c in global steps per (setting, seed), its (first) setting renamed to
+    `rename` if given: an arm whose agents have a baseline's labels (msr=False) gets its own."""
+    out = greedy_convergence(read_part(part)["evals"])[["greedy_ec_step"]]
+    out = out.rename(columns={"greedy_ec_step": "greedy_E_c_steps"})
+    return out.rename(index={out.index.get_level_values(0)[0]: rename}, level=0) if rename else out
+
+
 def mechanism(folder: str | os.PathLike = "data/mechanism", eval_every: int = 2500) -> pd.DataFrame:
     """The analysis of `data/mechanism/PLAN.md`: for each optimizer setting (`adam`, `adam_lr155`,
     `sgd`) whose parts are in `folder`, greedy E_c in global steps of MSR (η = 2), terminal ×1.55 and
@@ -419,10 +428,7 @@ def mechanism(folder: str | os.PathLike = "data/mechanism", eval_every: int = 25
     folder = Path(folder)
 
     def greedy(part: str, rename: str | None = None) -> pd.DataFrame:
-        tables = read_part(folder / part)
-        out = greedy_convergence(tables["evals"])[["greedy_ec_step"]].rename(columns={"greedy_ec_step":
-                                                                                      "greedy_E_c_steps"})
-        return out.rename(index={out.index.get_level_values(0)[0]: rename}, level=0) if rename else out
+        return _greedy_steps(folder / part, rename)
 
     frames = {}
     for setting in ("adam", "adam_lr155", "sgd"):
@@ -459,23 +465,17 @@ def eta_sweep(folder: str | os.PathLike = "data/uav_eta", mechanism_folder: str 
     only, terminal only. Exploratory: no confirmatory claim."""
     folder, mechanism_folder = Path(folder), Path(mechanism_folder)
 
-    def greedy(path: Path) -> pd.DataFrame:
-        out = greedy_convergence(read_part(path)["evals"])[["greedy_ec_step"]]
-        return out.rename(columns={"greedy_ec_step": "greedy_E_c_steps"})
-
     def eta_of(label: str) -> float:
         return float(label.split("η=")[1].rstrip(")"))
 
     frames = {}
-    from .config import ALGO_NAMES
-
     for algo, name in ((a, ALGO_NAMES[a]) for a in ("dqn", "dueling")):
         parts = [f"{algo}_eta", f"{algo}_steps_only", f"{algo}_terminal_only"]
         if not all((folder / part / "records.csv.gz").is_file() for part in parts):
             continue
-        sweep = greedy(folder / f"{algo}_eta")
+        sweep = _greedy_steps(folder / f"{algo}_eta")
         if algo == "dqn":  # its baseline and η = 2: the mechanism study's agents
-            sweep = pd.concat([greedy(mechanism_folder / "adam_msr"), sweep])
+            sweep = pd.concat([_greedy_steps(mechanism_folder / "adam_msr"), sweep])
         names = list(sweep.index.unique("setting"))
         base = [s for s in names if " + MSR " not in s]
         if len(base) != 1:
@@ -485,8 +485,7 @@ def eta_sweep(folder: str | os.PathLike = "data/uav_eta", mechanism_folder: str 
         tables = {arm: sweep.loc[[base, label]] for arm, label in arms.items()}
         treated = dict(arms)
         for where in ("steps", "terminal"):
-            arm = greedy(folder / f"{algo}_{where}_only")
-            arm = arm.rename(index={arm.index.get_level_values(0)[0]: "arm"}, level=0)
+            arm = _greedy_steps(folder / f"{algo}_{where}_only", "arm")
             tables[f"η = 2, {where} only"] = pd.concat([sweep.loc[[base]], arm])
             treated[f"η = 2, {where} only"] = "arm"
         stats = paired(tables, base=base, treated=treated, eval_every=eval_every)
