@@ -52,6 +52,7 @@ from .records import labels
 
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
+           "PAPER_TABLE1", "SHORT_NAMES", "FORMATS", "table1", "paired_table", "against_base",
            "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "eta_sweep", "PAPER_SPEEDUPS",
            "PAPER_REWARD_GAINS", "single_run_chance", "seeds_needed"]
 
@@ -265,6 +266,81 @@ def paired(per_seed_tables: dict, base: str | None = None, treated: str | None =
             out.loc[mask, column.replace("p", "p_holm", 1)] = adjusted
     return out[["n", "n_censored", "mean_diff", "ci_low", "ci_high", "p", "p_holm",
                 "n_kept", "mean_diff_kept", "ci_low_kept", "ci_high_kept", "p_kept", "p_holm_kept"]]
+
+
+PAPER_TABLE1 = {"dqn": {"E_c": (4085, 3288), "R_a": (0.4700, 0.4977)},
+                "double": {"E_c": (3500, 3257), "R_a": (0.4718, 0.4863)},
+                "dueling": {"E_c": (4065, 2954), "R_a": (0.4468, 0.4921)}}
+"""The paper's Table 1: E_c (episodes) and R_a of each algorithm, without and with MSR (one run each)."""
+
+SHORT_NAMES = {"E_c": "E_c", "E_c_steps": "E_c (steps)", "greedy_E_c_steps": "greedy E_c (steps)",
+               "greedy_E_c": "greedy E_c", "R_a": "R_a", "timeout_rate": "timeouts", "greedy_success": "greedy success",
+               "R_post": "return 4001–5000", "last100": "return 4901–5000", "at_3000": "mean at 3000",
+               "at_4000": "mean at 4000", "E_solved": "E_solved", "greedy_solved": "greedy solved"}
+"""Column names of `table1` (the full names are `METRICS` and `LUNAR_METRICS`)."""
+
+FORMATS = {"R_a": ".4f", "timeout_rate": ".3f", "greedy_success": ".3f", "greedy_solved": ".3f", "R_post": ".1f",
+           "last100": ".1f", "at_3000": ".1f", "at_4000": ".1f"}
+"""How `table1` and `paired_table` write a metric's values (any other: whole numbers)."""
+
+
+def _with_ci(mean, low, high, fmt: str) -> str:
+    return "–" if not np.isfinite(mean) else f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
+
+
+def table1(per_seed_table: pd.DataFrame, paper: str | None = None, metrics=None) -> pd.DataFrame:
+    """Table 1 as the notebooks show it: one row per setting of a per-seed table (`per_seed` or
+    `lunar_per_seed`), a column per metric (`metrics`, default all of the table's, named by
+    `SHORT_NAMES`) holding "mean [95 % CI]" over the seeds (`settings`), and "censored": the seeds
+    without a value of each convergence metric, "a/b/…" in column order. With `paper` (a key of
+    `PAPER_TABLE1`) the paper's E_c and R_a stand before ours ("paper E_c", "paper R_a"), the
+    baseline's in the first row and MSR's in the second."""
+    metrics = list(per_seed_table.columns if metrics is None else metrics)
+    summary = settings(per_seed_table[metrics])
+    names = list(summary.index.unique("setting"))
+    out = pd.DataFrame(index=pd.Index(names, name="setting"))
+    for metric in metrics:
+        if paper is not None and metric in PAPER_TABLE1[paper]:
+            values = PAPER_TABLE1[paper][metric]
+            out[f"paper {metric}"] = [f"{values[k]:{FORMATS.get(metric, '.0f')}}" if k < 2 else "–"
+                                      for k in range(len(names))]
+        rows = summary.xs(metric, level="metric").loc[names]
+        out[SHORT_NAMES.get(metric, metric)] = [_with_ci(r["mean"], r["ci_low"], r["ci_high"],
+                                                         FORMATS.get(metric, ".0f")) for _, r in rows.iterrows()]
+    censorable = [m for m in metrics if m in EPISODE_METRICS + STEP_METRICS]
+    if censorable:
+        counts = summary["n_censored"].unstack("metric").loc[names, censorable].astype(int)
+        out["censored"] = ["/".join(map(str, row)) for row in counts.to_numpy().tolist()]
+    return out
+
+
+def paired_table(stats: pd.DataFrame, metrics=None, kept: bool = False, names: dict | None = None) -> pd.DataFrame:
+    """`paired`'s result as the notebooks show it: rows (algorithm, metric named by `names`, default
+    `METRICS` then `LUNAR_METRICS`), columns n, censored, "MSR − base [95 % CI]", p and Holm (p
+    Holm-adjusted across the algorithms). `metrics`: the ones to show (default all); `kept`: the
+    analysis with every seed kept (a censored value at `censor_value`) instead of the complete case."""
+    names = names or {**LUNAR_METRICS, **METRICS}
+    rows = stats if metrics is None else stats[stats.index.isin(list(metrics), level="metric")]
+    k = "_kept" if kept else ""
+    out = pd.DataFrame({
+        "n": rows[f"n{k}"].astype(int),
+        "censored": rows["n_censored"].astype(int),
+        "MSR − base [95 % CI]": [_with_ci(r[f"mean_diff{k}"], r[f"ci_low{k}"], r[f"ci_high{k}"],
+                                           "+" + FORMATS.get(metric, ".0f")) for (_, metric), r in rows.iterrows()],
+        "p": rows[f"p{k}"].round(3), "Holm": rows[f"p_holm{k}"].round(3)}, index=rows.index)
+    return out.rename(index=names, level="metric").rename_axis([None, None])
+
+
+def against_base(per_seed_table: pd.DataFrame, base: str, treated: dict) -> tuple[dict, dict]:
+    """`paired`'s input for several settings against one baseline: ({label: the baseline's rows on
+    that setting's seeds and the setting's rows}, {label: the setting}); `treated` {label: setting}."""
+    base_rows = per_seed_table.loc[[base]]
+    tables = {}
+    for label, name in treated.items():
+        seeds = per_seed_table.loc[name].index
+        same_seeds = base_rows.index.get_level_values("seed").isin(seeds)
+        tables[label] = pd.concat([base_rows[same_seeds], per_seed_table.loc[[name]]])
+    return tables, dict(treated)
 
 
 def success_at_epsilon(paths, epsilons, episodes: int = 100) -> pd.DataFrame:

@@ -12,8 +12,8 @@ from . import checks
 from .metrics import bootstrap_ci
 from .records import group_label, labels
 
-__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_eval_curves", "plot_rollout", "plot_reward_series",
-           "plot_uav_rollout", "plot_lunar_rollout", "plot_forest"]
+__all__ = ["group_label", "seed_matrix", "plot_curves", "plot_eval_curves", "plot_episode", "plot_reward_series",
+           "replay", "plot_forest"]
 
 
 def seed_matrix(table: pd.DataFrame, column: str) -> dict[str, np.ndarray]:
@@ -85,110 +85,84 @@ def plot_eval_curves(evals: pd.DataFrame, column: str = "success_rate", ax=None,
     return ax
 
 
-def plot_rollout(env, rollout: dict, axes=None, title: str = ""):
-    """A static picture of one maze rollout: the path on the maze, and its raw vs MSR rewards.
+def plot_episode(episode, axes=None, title: str = "", label: str = "", env_kwargs: dict | None = None, scene=None):
+    """A static picture of one episode (its scene's `draw`: the maze path, the UAV arena, a strip of
+    LunarLander frames) and its raw reward per step beside what MSR stores.
 
-    `env`: a `GridMaze` (for the layout); `rollout`: a dict as from
-    `record.rollouts_from_recording` (positions [T + 1, 2], raw, msr, saltation [T]).
+    `episode`: a labelled `rollouts.Episode` (`Scene.label`, or read back with
+    `record.rollouts_from_recording(..., frames=True)` for LunarLander's frames). `axes`: (picture,
+    rewards), else a new figure: the picture left of the rewards, LunarLander's above them.
+    `title` (default: the stage, return and length) goes on the picture, after `label` if given.
+    `scene` (default `scenes.scene_for(episode.env, env_kwargs)`) draws the picture.
     """
     import matplotlib.pyplot as plt
 
+    from .scenes import scene_for
+
+    if not episode.env:
+        raise ValueError("episode has no env: label it (Scene.label) or read it with record.rollouts_from_recording")
+    scene = scene or scene_for(episode.env, env_kwargs)
     if axes is None:
-        axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
-    maze = env.unwrapped.maze
-    h, w = maze.shape
-    ax = axes[0]
-    ax.imshow(np.where(maze.obstacle, 0.0, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0))
-    ax.set_xticks(range(w + 1), minor=True)
-    ax.set_yticks(range(h + 1), minor=True)
-    ax.grid(which="minor", color="0.8", linewidth=0.5)
-    ax.tick_params(which="both", length=0, labelbottom=False, labelleft=False)
-    p = rollout["positions"] + 0.5
-    ax.plot(p[:, 1], p[:, 0], "-", color="tab:red", linewidth=2)
-    ax.plot(p[0, 1], p[0, 0], "s", color="tab:red", markersize=10, label="start")
-    ax.plot(maze.goal[1] + 0.5, maze.goal[0] + 0.5, "o", color="green", markersize=14, label="goal")
-    ax.set_title(title or f"greedy rollout after {rollout['episode']} episodes")
-    plot_reward_series(axes[1], rollout)
+        if scene.side_by_side:
+            axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
+        else:
+            axes = plt.subplots(2, 1, figsize=(13, 4.6), gridspec_kw={"height_ratios": [1, 1.4]})[1]
+    picture, rewards = axes
+    scene.draw(picture, episode)
+    title = title or (f"greedy episode after {episode.stage} episodes: return {episode.raw_return:.1f} "
+                      f"in {episode.steps} steps")
+    picture.set_title(f"{label}: {title}" if label else title, fontsize=10)
+    plot_reward_series(rewards, episode)
     return axes
 
 
-def plot_reward_series(ax, rollout: dict):
-    """A rollout's raw reward per step beside what MSR stores (or would store), saltations circled."""
-    steps = np.arange(1, len(rollout["raw"]) + 1)
-    ax.plot(steps, rollout["raw"], ".-", label="raw reward (env)")
-    ax.plot(steps, rollout["msr"], ".--", label="MSR reward (what replay stores)")
-    s = rollout["saltation"]
-    ax.plot(steps[s], rollout["msr"][s], "o", mfc="none", color="tab:red", markersize=10, label="saltation")
+def plot_reward_series(ax, episode):
+    """An episode's raw reward per step beside what MSR stores (or would store), saltations circled."""
+    steps = np.arange(1, episode.steps + 1)
+    ax.plot(steps, episode.raw_rewards, ".-", label="raw reward (env)")
+    ax.plot(steps, episode.msr_rewards, ".--", label="MSR reward (what replay stores)")
+    s = episode.saltation
+    ax.plot(steps[s], episode.msr_rewards[s], "o", mfc="none", color="tab:red", markersize=10, label="saltation")
     ax.set_xlabel("step")
     ax.set_ylabel("reward")
     ax.legend()
     return ax
 
 
-def plot_uav_rollout(rollout: dict, spec=None, axes=None, title: str = ""):
-    """A static picture of one UAV rollout: arena, obstacles, target, path; raw vs MSR rewards.
-
-    `rollout`: a dict from `record.rollouts_from_recording` of a UAV recording (world
-    `positions` [T + 1, 2], `headings`, `target`); `spec`: the env's `UAVSpec` (default layout).
+def replay(recording, picks, run=None, env_kwargs: dict | None = None) -> list:
+    """The notebooks' replay block: the provenance of the run folder `run` (if given), then
+    episodes of the recording `recording` (`record.rollouts_from_recording`) drawn one under the
+    other with `plot_episode`. `picks`: an agent's name (its first and last recorded stage), or
+    [(label, agent, stage index), ...] (index 0 the first stage, -1 the last). Returns the episodes.
     """
     import matplotlib.pyplot as plt
 
-    from .envs.uav import UAVSpec
+    from .record import rollouts_from_recording
+    from .records import provenance
+    from .scenes import scene_for
 
-    spec = spec or UAVSpec()
-    if axes is None:
-        axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
-    ax = axes[0]
-    ax.add_patch(plt.Rectangle((0, 0), spec.size, spec.size, fill=False, color="k"))
-    for x, y, r in spec.obstacles:
-        ax.add_patch(plt.Circle((x, y), r, color="0.45"))
-    ax.add_patch(plt.Circle(rollout["target"], spec.capture_radius, color="tab:green", alpha=0.6, label="target"))
-    p, h = rollout["positions"], rollout["headings"]
-    ax.plot(p[:, 0], p[:, 1], "-", color="tab:red", linewidth=2)
-    ax.plot(*p[0], "o", color="tab:red", markersize=7, label="start")
-    ax.arrow(*p[-1], 0.6 * np.cos(h[-1]), 0.6 * np.sin(h[-1]), head_width=0.25, color="tab:red")
-    ax.set_xlim(-0.2, spec.size + 0.2)
-    ax.set_ylim(-0.2, spec.size + 0.2)
-    ax.set_aspect("equal")
-    ax.tick_params(labelbottom=False, labelleft=False, length=0)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(title or f"greedy rollout after {rollout['episode']} episodes")
-    plot_reward_series(axes[1], rollout)
-    return axes
-
-
-def plot_lunar_rollout(rollout: dict, n_frames: int = 4, axes=None, title: str = "", label: str = ""):
-    """`n_frames` frames of one LunarLander rollout and its raw vs MSR rewards.
-
-    `rollout`: a dict from `record.rollouts_from_recording(..., frames=True)`. The title (by
-    default the stage, return and length, after `label` if given) goes above the frames when
-    this function makes the figure, so that a column of such figures reads one title, its frames,
-    its rewards; with `axes` given, on the reward plot.
-    """
-    import matplotlib.pyplot as plt
-
-    if "frames" not in rollout:
-        raise ValueError("rollout has no frames: read it with rollouts_from_recording(..., frames=True)")
-    n_frames = checks.count(n_frames, "n_frames")
-    fig = None
-    if axes is None:
-        fig = plt.figure(figsize=(13, 5.5))
-        grid = fig.add_gridspec(2, n_frames, height_ratios=[1, 1.3])
-        axes = [fig.add_subplot(grid[0, k]) for k in range(n_frames)] + [fig.add_subplot(grid[1, :])]
-    picks = np.linspace(0, len(rollout["frames"]) - 1, n_frames).round().astype(int)
-    for ax, k in zip(axes[:n_frames], picks):
-        ax.imshow(rollout["frames"][k])
-        ax.set_title(f"step {int(rollout['frame_steps'][k])}", fontsize=9)
-        ax.axis("off")
-    plot_reward_series(axes[n_frames], rollout)
-    title = title or (f"greedy episode after {rollout['episode']} episodes: "
-                      f"return {np.sum(rollout['raw']):.1f} in {len(rollout['raw'])} steps")
-    title = f"{label}: {title}" if label else title
-    if fig is not None:
-        fig.suptitle(title)
+    if run is not None:
+        print(provenance(run))
+    if isinstance(picks, str):
+        picks = [("", picks, 0), ("", picks, -1)]
+    read: dict[str, list] = {}
+    chosen = []
+    for label, agent, k in picks:
+        if agent not in read:
+            read[agent] = rollouts_from_recording(recording, agent, frames=True)
+        chosen.append((label, read[agent][k]))
+    scene = scene_for(chosen[0][1].env, env_kwargs)
+    n = len(chosen)
+    if scene.side_by_side:
+        fig, grid = plt.subplots(n, 2, figsize=(12, 4 * n), gridspec_kw={"width_ratios": [1, 1.6]}, squeeze=False)
+        rows = list(grid)
     else:
-        axes[n_frames].set_title(title)
-    return axes
+        fig, grid = plt.subplots(2 * n, 1, figsize=(13, 4.6 * n), gridspec_kw={"height_ratios": [1, 1.4] * n})
+        rows = [grid[2 * k: 2 * k + 2] for k in range(n)]
+    for (label, episode), row in zip(chosen, rows):
+        plot_episode(episode, axes=row, label=label, scene=scene)
+    fig.tight_layout()
+    return [episode for _, episode in chosen]
 
 
 def plot_forest(rows: pd.DataFrame, ax=None, xlabel: str = "MSR − baseline, % of the baseline mean",

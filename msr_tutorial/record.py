@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .rollouts import Episode
 from .scenes import (
     SCENE_ENVS,
-    Rollout,
     Scene,
     import_rerun,
     read_series,
@@ -70,34 +70,34 @@ def log_static(rec, scene: Scene, agent: str, msr: bool = True, eta: float = 2.0
                                                                   markers="circle", marker_sizes=6), static=True)
 
 
-def log_rollout(rec, rollout: Rollout, first_frame: int, scene: Scene) -> int:
-    """Log one rollout from `first_frame` on, its scene drawn by `scene` (`scene_for(env)`);
-    returns the next frame.
+def log_rollout(rec, episode: Episode, first_frame: int, scene: Scene) -> int:
+    """Log one labelled episode (`Scene.label`) from `first_frame` on, its scene drawn by `scene`
+    (`scene_for(env)`); returns the next frame.
 
     Frame t shows the state s_t (the scene) and its Q(s_t, ·) and greedy action; for t ≥ 1 also
     the reward of the step that led to it (raw, MSR, a saltation mark). The last frame is the
     end state: its Q bars are cleared.
     """
     rr = import_rerun()
-    base = f"rollouts/{rollout.agent}"
-    for t in range(rollout.steps + 1):
+    base = f"rollouts/{episode.agent}"
+    for t in range(episode.steps + 1):
         rec.set_time("frame", sequence=first_frame + t)
         rec.set_time("rollout_step", sequence=t)
-        rec.set_time("episode", sequence=rollout.episode)
-        scene.log_state(rec, base, rollout, t)
-        if t < rollout.steps:
-            rec.log(f"{base}/q_values", rr.BarChart(rollout.q_values[t]))
-            rec.log(f"{base}/action", rr.Scalars(float(rollout.actions[t])))
+        rec.set_time("episode", sequence=episode.stage)
+        scene.log_state(rec, base, episode, t)
+        if t < episode.steps:
+            rec.log(f"{base}/q_values", rr.BarChart(episode.values[t]))
+            rec.log(f"{base}/action", rr.Scalars(float(episode.actions[t])))
         else:
             rec.log(f"{base}/q_values", rr.Clear(recursive=False))
         if t == 0:
             continue
         s = t - 1  # the step that led here
-        rec.log(f"{base}/reward/raw", rr.Scalars(rollout.raw_rewards[s]))
-        rec.log(f"{base}/reward/msr", rr.Scalars(rollout.msr_rewards[s]))
-        if rollout.saltation[s]:
-            rec.log(f"{base}/reward/saltation", rr.Scalars(rollout.msr_rewards[s]))
-    return first_frame + rollout.steps + 1
+        rec.log(f"{base}/reward/raw", rr.Scalars(episode.raw_rewards[s]))
+        rec.log(f"{base}/reward/msr", rr.Scalars(episode.msr_rewards[s]))
+        if episode.saltation[s]:
+            rec.log(f"{base}/reward/saltation", rr.Scalars(episode.msr_rewards[s]))
+    return first_frame + episode.steps + 1
 
 
 def log_training(rec, table) -> None:
@@ -279,8 +279,10 @@ def _numpy(value):
     return value
 
 
-_ROLLOUT_FIELDS = ("agent", "episode", "positions", "actions", "raw_rewards", "q_values", "eta", "success", "scene")
-STAGES_FORMAT = "msr_tutorial.rollouts/1"
+_EPISODE_FIELDS = ("env_index", "env_seed", "actions", "raw_rewards", "success", "terminated", "truncated", "values",
+                   "state", "frames", "env", "agent", "stage", "eta", "msr_rewards", "saltation")
+"""What a stage file keeps of each labelled `Episode` (not its observations: the scene's state has what it draws)."""
+STAGES_FORMAT = "msr_tutorial.rollouts/2"
 
 
 class Recorder:
@@ -356,10 +358,10 @@ class Recorder:
                 raise ValueError(f"{f} does not hold rollouts of this version; delete {self.stages} and the run's "
                                  f"checkpoint.pt, and rerun")
             for fields in _numpy(state["rollouts"]):
-                self.frame = log_rollout(self.file.rec, Rollout(**fields), self.frame, self.scene)
+                self.frame = log_rollout(self.file.rec, Episode(obs=None, **fields), self.frame, self.scene)
             self.last_stage = stage
 
-    def snapshot(self) -> list[Rollout]:
+    def snapshot(self) -> list[Episode]:
         """A greedy rollout of each recorded agent with its current network."""
         t = self.trainer
         c, stage = t.config, int(t.episode_count.min())
@@ -371,7 +373,7 @@ class Recorder:
         from .checkpoints import write_checked
 
         write_checked(self.stages / f"stage_{stage:09d}.pt", {"format": STAGES_FORMAT, "rollouts": [
-            {k: _plain(getattr(r, k)) for k in _ROLLOUT_FIELDS} for r in rollouts]})
+            {k: _plain(getattr(r, k)) for k in _EPISODE_FIELDS} for r in rollouts]})
         self.last_stage = stage
         return rollouts
 
@@ -447,15 +449,15 @@ def read_recording(path: str | os.PathLike) -> dict[str, list]:
     return out
 
 
-def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = False) -> list[dict]:
-    """The rollouts of `agent` in a recording, read back: one dict per training stage, in order.
-
-    Every env: `episode` (the stage), `raw` [T], `msr` [T], `saltation` [T] bool, `actions` [T]
-    (where logged: recordings made before actions were logged lack them), `positions` [T + 1, 2].
-    Maze: positions are int cells (row, col). UAV: positions float world (x, y), `headings`
-    [T + 1] (radians), `target` [2]. LunarLander: positions the observation's (x, y), `states`
-    [T + 1, 8] (`LunarScene.STATE`), `frame_steps` [F] (the states with a logged frame) and, with
-    `frames=True`, `frames` [F, H, W, 3] uint8 (decoded JPEGs).
+def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = False) -> list[Episode]:
+    """The episodes of `agent` in a recording, read back: one `rollouts.Episode` per training stage
+    (`stage`), in order, with `env` (the scene's), `agent`, `raw_rewards` [T], `msr_rewards` [T]
+    and `saltation` [T] bool as logged, `actions` [T] (None in recordings made before actions were
+    logged), and the scene's `state`: `positions` [T + 1, 2] for every env (maze: int cells
+    (row, col); UAV: world (x, y), with `headings` [T + 1] (radians) and `target` [2];
+    LunarLander: the observation's (x, y), with `states` [T + 1, 8] (`LunarScene.STATE`)).
+    LunarLander with `frames=True`: `frames` {state index: uint8 image} (decoded JPEGs).
+    What a recording does not keep is None (`obs`, `success`, `terminated`, `truncated`, `eta`).
     """
     entities = read_recording(path)
     base = f"/rollouts/{agent}"
@@ -475,11 +477,12 @@ def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = 
     for stage in dict.fromkeys(stages.tolist()):
         saltation = np.zeros((stages == stage).sum(), bool)
         saltation[mark_steps[mark_stages == stage] - 1] = True
-        rollout = {"episode": stage, **drawn[stage], "raw": raw[stages == stage], "msr": msr[stages == stage],
-                   "saltation": saltation}
-        if len(a_stages):
-            rollout["actions"] = actions[a_stages == stage].astype(np.int64)
-        out.append(rollout)
+        state = dict(drawn[stage])
+        out.append(Episode(env_index=0, env_seed=None, obs=None,
+                           actions=actions[a_stages == stage].astype(np.int64) if len(a_stages) else None,
+                           raw_rewards=raw[stages == stage], success=None, terminated=None, truncated=None,
+                           state=state, frames=state.pop("frames", {}), env=scene.names[0], agent=agent,
+                           stage=int(stage), msr_rewards=msr[stages == stage], saltation=saltation))
     return out
 
 

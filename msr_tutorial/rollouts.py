@@ -9,13 +9,14 @@ episodes into rerun scenes.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from . import checks
 from .envs import make_env, success_of
+from .msr import msr_episode
 
 __all__ = ["Episode", "rollout", "greedy_rollouts", "downscale"]
 
@@ -25,38 +26,65 @@ Policy = Callable[[np.ndarray, np.ndarray], Any]
 
 @dataclass
 class Episode:
-    """One episode of one env, T steps.
+    """One episode of one env, T steps: what rollouts return, recordings store and read back, and
+    scenes and plots draw.
 
-    obs [T + 1, obs_dim] float32 (the start state first, the final state last), actions [T] int64,
-    raw_rewards [T] float64 (the env's), raw_return (their sum in step order, as training adds
-    them up), success (the env's `info["success"]` at one of its steps; False for envs that report
-    none, e.g. LunarLander), terminated / truncated (how it ended; both False for an episode still
-    running when `rollout(steps=...)` stopped). values [T, k]: what the policy returned beside its
-    actions (e.g. Q(s_t, ·)), or None. state {name: [T + 1, ...]}: what `rollout`'s `observe`
-    gave at each state. frames {state index: uint8 image [H, W, 3]}: the rendered frames.
-    env_index: the env it ran in; env_seed: the seed its env was reset with (None for a later
-    episode of that env, which continues the env's generator).
+    obs [T + 1, obs_dim] float32 (the start state first, the final state last; None for an episode
+    read back from a recording), actions [T] int64 (None in a recording made before actions were
+    logged), raw_rewards [T] float64 (the env's), raw_return (their sum in step order, as training
+    adds them up), success (the env's `info["success"]` at one of its steps; False for envs that
+    report none, e.g. LunarLander), terminated / truncated (how it ended; both False for an episode
+    still running when `rollout(steps=...)` stopped; success, terminated and truncated are None in
+    an episode read back from a recording, which does not keep them). values [T, k]: what the
+    policy returned beside its actions (e.g. Q(s_t, ·)), or None. state {name: [T + 1, ...]}: what
+    `rollout`'s `observe` gave at each state (a scene adds its own: "positions" [T + 1, 2], the
+    UAV's fixed "target" [2], LunarLander's "states"). frames {state index: uint8 image [H, W, 3]}:
+    the rendered frames. env_index: the env it ran in; env_seed: the seed its env was reset with
+    (None for a later episode of that env, which continues the env's generator).
+
+    A recorded episode (`labelled`, or read back with `record.rollouts_from_recording`) also has
+    env (the scene's short name), agent (e.g. "dqn_msr2_s0"), stage (the training episodes behind
+    its policy) and the MSR series of its raw rewards: msr_rewards [T] (what MSR with η = eta
+    stores, or would store for an agent without MSR) and saltation [T] bool (where it changes one).
     """
 
     env_index: int
     env_seed: int | None
-    obs: np.ndarray
-    actions: np.ndarray
+    obs: np.ndarray | None
+    actions: np.ndarray | None
     raw_rewards: np.ndarray
-    success: bool
-    terminated: bool
-    truncated: bool
+    success: bool | None
+    terminated: bool | None
+    truncated: bool | None
     values: np.ndarray | None = None
     state: dict = field(default_factory=dict)
     frames: dict = field(default_factory=dict)
+    env: str = ""
+    agent: str = ""
+    stage: int = 0
+    eta: float | None = None
+    msr_rewards: np.ndarray | None = None
+    saltation: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
-        return len(self.actions)
+        return len(self.raw_rewards)
 
     @property
     def raw_return(self) -> float:
         return float(np.cumsum(np.r_[0.0, self.raw_rewards])[-1])  # 0 + r_0 + r_1 + ..., in step order
+
+    @property
+    def positions(self) -> np.ndarray:
+        """state["positions"] [T + 1, 2]: maze cells (row, col), UAV world (x, y), LunarLander (x, y)."""
+        return self.state["positions"]
+
+    def labelled(self, env: str, agent: str, stage: int, eta: float, state: dict | None = None) -> Episode:
+        """This episode as recorded: of `env`'s scene, agent `agent` at training stage `stage`, with
+        the MSR series of η = `eta` (`msr.msr_episode`); `state` (default its own) as the scene keeps it."""
+        msr_rewards, saltation = msr_episode(self.raw_rewards, eta, return_mask=True)
+        return replace(self, env=env, agent=agent, stage=stage, eta=eta, msr_rewards=msr_rewards,
+                       saltation=saltation, state=self.state if state is None else state)
 
 
 def downscale(img: np.ndarray, factor: int) -> np.ndarray:

@@ -1,8 +1,11 @@
-"""Rollout scenes for rerun (rerun-sdk 0.41): what each env draws of a greedy rollout.
+"""Rollout scenes: what each env draws of a greedy episode, in rerun (rerun-sdk 0.41) and on a
+matplotlib axis.
 
 A `Scene` says which per-state data a rollout keeps (`observe`, handed to `rollouts.rollout`),
-turns a `rollouts.Episode` into a `Rollout`, logs its fixed and per-frame entities under
-`rollouts/<agent>/scene/...`, gives its blueprint view and reads them back from a recording:
+labels a `rollouts.Episode` for a recording (`label`: agent, stage, the MSR series, the state it
+draws), logs its fixed and per-frame entities under `rollouts/<agent>/scene/...`, gives its
+blueprint view, reads them back from a recording and draws an episode on a matplotlib axis
+(`draw`; `plots.plot_episode` adds the rewards):
 - maze: `scene/{cells,grid,goal}` (static), `scene/{agent,path}`;
 - UAV: `scene/{arena,obstacles}` (static), `scene/{target,uav,heading,path,beams}`, drawn y-up
   like the env's own render (rerun's 2-D view has y down, so a world point (x, y) is logged at
@@ -17,16 +20,14 @@ from __future__ import annotations
 
 import io
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import checks
 from .envs import ENV_IDS
-from .msr import msr_reward
 from .rollouts import Episode, greedy_rollouts
 
-__all__ = ["FRAME_DOWNSCALE", "FRAME_JPEG_QUALITY", "Rollout", "Scene", "MazeScene", "UAVScene", "LunarScene",
+__all__ = ["FRAME_DOWNSCALE", "FRAME_JPEG_QUALITY", "Scene", "MazeScene", "UAVScene", "LunarScene",
            "SCENE_ENVS", "scene_for", "scene_in", "check_scene_env", "import_rerun", "read_series"]
 
 FRAME_DOWNSCALE = 2
@@ -40,40 +41,6 @@ def import_rerun():
     os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
     import rerun as rr
     return rr
-
-
-@dataclass
-class Rollout:
-    """One greedy episode of one agent: what a scene and its series are drawn from.
-
-    positions [T + 1, 2] (start included: maze cells (row, col), UAV world (x, y), LunarLander the
-    observation's (x, y)), actions [T], raw_rewards [T] (the env's), q_values [T, n_actions] (at
-    each step's state), eta (for the MSR series), episode (the training stage it was taken at),
-    success (the env's `info["success"]`; LunarLander reports none: False). `scene` holds what
-    else the env's scene draws: UAV `headings` [T + 1], `beams` [T + 1, n_beams] (radar readings),
-    `target` [2]; LunarLander `states` [T + 1, 8] (observations), `frames` {state index: uint8
-    image [H, W, 3]} (downscaled, every `frame_every`-th state plus the first and last).
-    """
-
-    agent: str
-    episode: int
-    positions: np.ndarray
-    actions: np.ndarray
-    raw_rewards: np.ndarray
-    q_values: np.ndarray
-    eta: float
-    success: bool
-    scene: dict = field(default_factory=dict)
-    msr_rewards: np.ndarray = field(init=False)
-    saltation: np.ndarray = field(init=False)
-
-    def __post_init__(self):
-        prev = np.r_[np.nan, self.raw_rewards[:-1]]  # the first step has no previous reward
-        self.msr_rewards, self.saltation = msr_reward(self.raw_rewards, prev, self.eta, return_mask=True)
-
-    @property
-    def steps(self) -> int:
-        return len(self.actions)
 
 
 def _by_stage(stages: np.ndarray, vals: list) -> dict[int, list]:
@@ -112,15 +79,17 @@ class Scene:
 
     A scene runs greedy rollouts in its env (`rollouts`, through `rollouts.greedy_rollouts`),
     says what each state keeps (`observe`: {name: [n, ...]}, "positions" [n, 2] for the batched
-    envs) and how an `Episode` becomes a `Rollout` (`to_rollout`), logs its fixed and per-frame
-    entities under `rollouts/<agent>/`, gives its blueprint views and reads them back.
-    `scene_for(env)` picks the one for an env.
+    envs) and what a recorded `Episode` holds (`label`), logs its fixed and per-frame entities
+    under `rollouts/<agent>/`, gives its blueprint views, reads them back (`read`) and draws an
+    episode on a matplotlib axis (`draw`). `scene_for(env)` picks the one for an env.
     """
 
     names: tuple[str, ...] = ()
     """Short env name (first) and Gymnasium id this scene draws."""
     marker = ""
     """An entity (under rollouts/<agent>/) only this scene logs: tells recordings apart."""
+    side_by_side = True
+    """`plots.plot_episode` puts the picture beside the rewards (False: above them)."""
 
     def __init__(self, env_kwargs: dict | None = None, frame_every: int = 4):
         self.env_kwargs = dict(env_kwargs or {})
@@ -134,26 +103,27 @@ class Scene:
         """The keyword arguments of `rollouts.rollout` this scene's rollouts need."""
         return {"observe": self.observe}
 
-    def to_rollout(self, episode: Episode, agent: str, stage: int, eta: float) -> Rollout:
-        """The `Rollout` an episode of agent `agent` at training stage `stage` draws."""
-        scene = {k: v for k, v in episode.state.items() if k != "positions"}
-        return Rollout(agent=agent, episode=stage, positions=episode.state["positions"], actions=episode.actions,
-                       raw_rewards=episode.raw_rewards, q_values=episode.values, eta=eta, success=episode.success,
-                       scene=scene)
+    def label(self, episode: Episode, agent: str, stage: int, eta: float) -> Episode:
+        """`episode` as agent `agent`'s at training stage `stage` is recorded (`Episode.labelled`)."""
+        return episode.labelled(self.names[0], agent, stage, eta)
 
     def rollouts(self, dqn, agents: list[int], names: list[str], etas: list[float], seed: int = 0,
-                 stage: int = 0) -> list[Rollout]:
+                 stage: int = 0) -> list[Episode]:
         """One greedy episode (ε = 0) for each agent index in `agents` of a batched `dqn`, every env
-        reset with `seed` (see `rollouts.greedy_rollouts`), as `Rollout`s named `names` at training
-        stage `stage`, their MSR series with `etas`."""
+        reset with `seed` (see `rollouts.greedy_rollouts`), labelled (`label`) as agents `names` at
+        training stage `stage`, their MSR series with `etas`."""
         episodes = greedy_rollouts(dqn, agents, self.names[0], self.env_kwargs, seed, **self.rollout_kwargs())
-        return [self.to_rollout(e, name, stage, eta) for e, name, eta in zip(episodes, names, etas)]
+        return [self.label(e, name, stage, eta) for e, name, eta in zip(episodes, names, etas)]
 
     def log_static(self, rec, agent: str) -> None:
         """The scene's fixed parts, once per agent."""
 
-    def log_state(self, rec, base: str, rollout: Rollout, t: int) -> None:
-        """The scene at state t of `rollout` (the frame's time is already set)."""
+    def log_state(self, rec, base: str, episode: Episode, t: int) -> None:
+        """The scene at state t of `episode` (the frame's time is already set)."""
+        raise NotImplementedError
+
+    def draw(self, ax, episode: Episode) -> None:
+        """The episode's picture on a matplotlib axis (the rewards are `plots.plot_reward_series`)."""
         raise NotImplementedError
 
     def views(self, base: str):
@@ -163,7 +133,8 @@ class Scene:
 
     @classmethod
     def read(cls, entities: dict, base: str, frames: bool = False) -> dict[int, dict]:
-        """{stage: what the scene adds to a rollout read back (positions and more)}."""
+        """{stage: the `Episode.state` of the episode read back (positions and more)}, and for
+        scenes with frames, under "frames", {state index: image} (with `frames=True`)."""
         raise NotImplementedError
 
 
@@ -192,9 +163,9 @@ class MazeScene(Scene):
         rec.log(f"{base}/goal", rr.Points2D([[maze.goal[1] + 0.5, maze.goal[0] + 0.5]], radii=0.4,
                                             colors=[0, 170, 0], labels="goal"), static=True)
 
-    def log_state(self, rec, base: str, rollout: Rollout, t: int) -> None:
+    def log_state(self, rec, base: str, episode: Episode, t: int) -> None:
         rr = import_rerun()
-        centers = rollout.positions[: t + 1, ::-1] + 0.5  # (row, col) → (x, y) cell centres
+        centers = episode.positions[: t + 1, ::-1] + 0.5  # (row, col) → (x, y) cell centres
         rec.log(f"{base}/scene/agent", rr.Boxes2D(centers=centers[t:], half_sizes=[[0.28, 0.28]], radii=0.1,
                                                   colors=[220, 0, 0]))
         rec.log(f"{base}/scene/path", rr.LineStrips2D([centers], colors=[220, 0, 0], radii=0.05))
@@ -204,6 +175,20 @@ class MazeScene(Scene):
         stages, _, boxes = read_series(entities[f"{base}/scene/agent"], "Boxes2D:centers")
         return {s: {"positions": (np.array(b) - 0.5)[:, ::-1].round().astype(int)}
                 for s, b in _by_stage(stages, boxes).items()}
+
+    def draw(self, ax, episode: Episode) -> None:
+        """The maze (black obstacles, grid), the goal, the path from the start."""
+        maze = self.maze
+        h, w = maze.shape
+        ax.imshow(np.where(maze.obstacle, 0.0, 1.0), cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0))
+        ax.set_xticks(range(w + 1), minor=True)
+        ax.set_yticks(range(h + 1), minor=True)
+        ax.grid(which="minor", color="0.8", linewidth=0.5)
+        ax.tick_params(which="both", length=0, labelbottom=False, labelleft=False)
+        p = episode.positions + 0.5
+        ax.plot(p[:, 1], p[:, 0], "-", color="tab:red", linewidth=2)
+        ax.plot(p[0, 1], p[0, 0], "s", color="tab:red", markersize=10, label="start")
+        ax.plot(maze.goal[1] + 0.5, maze.goal[0] + 0.5, "o", color="green", markersize=14, label="goal")
 
 
 class UAVScene(Scene):
@@ -232,10 +217,10 @@ class UAVScene(Scene):
         pos, heading = env.positions, env.headings
         return {"positions": pos, "headings": heading, "beams": radar(self.uav, pos, heading), "targets": env.targets}
 
-    def to_rollout(self, episode: Episode, agent: str, stage: int, eta: float) -> Rollout:
-        rollout = super().to_rollout(episode, agent, stage, eta)
-        rollout.scene["target"] = rollout.scene.pop("targets")[0]  # fixed for the episode
-        return rollout
+    def label(self, episode: Episode, agent: str, stage: int, eta: float) -> Episode:
+        state = {k: v for k, v in episode.state.items() if k != "targets"}
+        state["target"] = episode.state["targets"][0]  # fixed for the episode
+        return episode.labelled(self.names[0], agent, stage, eta, state)
 
     def log_static(self, rec, agent: str) -> None:
         rr, s, circles = import_rerun(), self.uav.size, self.uav.obstacles
@@ -245,17 +230,17 @@ class UAVScene(Scene):
         rec.log(f"{base}/obstacles", rr.Points2D(self.screen(circles[:, :2]), radii=circles[:, 2],
                                                  colors=[110, 110, 110], draw_order=1.0), static=True)
 
-    def log_state(self, rec, base: str, rollout: Rollout, t: int) -> None:
-        rr, uav, sc = import_rerun(), self.uav, rollout.scene
+    def log_state(self, rec, base: str, episode: Episode, t: int) -> None:
+        rr, uav, sc = import_rerun(), self.uav, episode.state
         if t == 0:
             rec.log(f"{base}/scene/target", rr.Points2D(self.screen(sc["target"][None]), radii=uav.capture_radius,
                                                         colors=[0, 170, 0], labels="target", draw_order=2.0))
-        pos, heading = self.screen(rollout.positions[t]), sc["headings"][t]
+        pos, heading = self.screen(episode.positions[t]), sc["headings"][t]
         angles = heading + uav.beam_offsets
         ends = pos + (sc["beams"][t] * uav.radar_range)[:, None] * np.stack([np.cos(angles), -np.sin(angles)], -1)
         rec.log(f"{base}/scene/beams", rr.LineStrips2D([[pos, e] for e in ends], colors=[255, 170, 60], radii=0.02,
                                                        draw_order=3.0))
-        rec.log(f"{base}/scene/path", rr.LineStrips2D([self.screen(rollout.positions[: t + 1])], colors=[40, 90, 220],
+        rec.log(f"{base}/scene/path", rr.LineStrips2D([self.screen(episode.positions[: t + 1])], colors=[40, 90, 220],
                                                       radii=0.04, draw_order=4.0))
         rec.log(f"{base}/scene/heading", rr.Arrows2D(origins=[pos], vectors=[[0.45 * np.cos(heading),
                                                                              -0.45 * np.sin(heading)]],
@@ -287,6 +272,27 @@ class UAVScene(Scene):
                     "headings": np.arctan2([-v[1] for v in heads[s]], [v[0] for v in heads[s]])}
                 for s, p in _by_stage(stages, pts).items()}
 
+    def draw(self, ax, episode: Episode) -> None:
+        """The arena (y up, like the env's render), obstacles, the target's capture disc, the path
+        and the final heading."""
+        import matplotlib.pyplot as plt
+
+        spec = self.uav
+        ax.add_patch(plt.Rectangle((0, 0), spec.size, spec.size, fill=False, color="k"))
+        for x, y, r in spec.obstacles:
+            ax.add_patch(plt.Circle((x, y), r, color="0.45"))
+        ax.add_patch(plt.Circle(episode.state["target"], spec.capture_radius, color="tab:green", alpha=0.6,
+                                label="target"))
+        p, h = episode.positions, episode.state["headings"]
+        ax.plot(p[:, 0], p[:, 1], "-", color="tab:red", linewidth=2)
+        ax.plot(*p[0], "o", color="tab:red", markersize=7, label="start")
+        ax.arrow(*p[-1], 0.6 * np.cos(h[-1]), 0.6 * np.sin(h[-1]), head_width=0.25, color="tab:red")
+        ax.set_xlim(-0.2, spec.size + 0.2)
+        ax.set_ylim(-0.2, spec.size + 0.2)
+        ax.set_aspect("equal")
+        ax.tick_params(labelbottom=False, labelleft=False, length=0)
+        ax.legend(loc="upper right", fontsize=8)
+
 
 class LunarScene(Scene):
     """LunarLander: the env's own rendered frames (downscaled, JPEG, every `frame_every`-th
@@ -301,22 +307,25 @@ class LunarScene(Scene):
     def rollout_kwargs(self) -> dict:
         return {"frame_every": self.frame_every, "frame_downscale": FRAME_DOWNSCALE, "render_mode": "rgb_array"}
 
-    def to_rollout(self, episode: Episode, agent: str, stage: int, eta: float) -> Rollout:
-        return Rollout(agent=agent, episode=stage, positions=episode.obs[:, :2].astype(np.float64),
-                       actions=episode.actions, raw_rewards=episode.raw_rewards, q_values=episode.values, eta=eta,
-                       success=episode.success, scene={"states": episode.obs, "frames": episode.frames})
+    side_by_side = False
+    n_frames = 5
+    """How many of an episode's frames `draw` shows (evenly spaced, the first and last among them)."""
+
+    def label(self, episode: Episode, agent: str, stage: int, eta: float) -> Episode:
+        state = {"positions": episode.obs[:, :2].astype(np.float64), "states": episode.obs}
+        return episode.labelled(self.names[0], agent, stage, eta, state)
 
     def log_static(self, rec, agent: str) -> None:
         rr = import_rerun()
         for name in self.STATE:
             rec.log(f"rollouts/{agent}/state/{name}", rr.SeriesLines(names=name), static=True)
 
-    def log_state(self, rec, base: str, rollout: Rollout, t: int) -> None:
+    def log_state(self, rec, base: str, episode: Episode, t: int) -> None:
         rr = import_rerun()
-        frame = rollout.scene["frames"].get(t)
+        frame = episode.frames.get(t)
         if frame is not None:
             rec.log(f"{base}/scene/frame", rr.Image(frame).compress(jpeg_quality=FRAME_JPEG_QUALITY))
-        for name, value in zip(self.STATE, rollout.scene["states"][t].tolist()):
+        for name, value in zip(self.STATE, episode.state["states"][t].tolist()):
             rec.log(f"{base}/state/{name}", rr.Scalars(value))
 
     def views(self, base: str):
@@ -333,13 +342,31 @@ class LunarScene(Scene):
         out = {}
         for s in dict.fromkeys(stages.tolist()):
             states = np.array([np.array(vals)[st == s] for st, _, vals in columns]).T  # [T + 1, 8]
-            out[s] = {"positions": states[:, :2], "states": states, "frame_steps": f_steps[f_stages == s]}
+            out[s] = {"positions": states[:, :2], "states": states, "frames": {}}
             if frames:
                 from PIL import Image
 
-                out[s]["frames"] = np.stack([np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
-                                             for b, st in zip(blobs, f_stages) if st == s])
+                out[s]["frames"] = {int(t): np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
+                                    for b, st, t in zip(blobs, f_stages, f_steps) if st == s}
         return out
+
+    def draw(self, ax, episode: Episode) -> None:
+        """`n_frames` of the episode's frames side by side, each named by its step."""
+        if not episode.frames:
+            raise ValueError("the episode has no frames: read it with rollouts_from_recording(..., frames=True), "
+                             "or run it with frame_every > 0 and render_mode='rgb_array'")
+        steps = sorted(episode.frames)
+        picks = [steps[k] for k in np.unique(np.linspace(0, len(steps) - 1, self.n_frames).round().astype(int))]
+        images = [episode.frames[t] for t in picks]
+        gap = np.full((images[0].shape[0], 8, 3), 255, np.uint8)
+        strip = np.concatenate([part for img in images for part in (img, gap)][:-1], axis=1)
+        ax.imshow(strip)
+        width = images[0].shape[1] + gap.shape[1]
+        ax.set_xticks([k * width + images[0].shape[1] / 2 for k in range(len(picks))], [f"step {t}" for t in picks])
+        ax.set_yticks([])
+        ax.tick_params(length=0)
+        for side in ax.spines.values():
+            side.set_visible(False)
 
 
 _SCENES = (MazeScene, UAVScene, LunarScene)

@@ -292,3 +292,53 @@ def test_the_eta_sweep_pairs_every_arm_with_the_same_seed_baseline(tmp_path, mon
     assert (dqn["p_holm"] >= dqn["p"]).all()
     with pytest.raises(ValueError, match="study uav_eta"):
         analysis.eta_sweep(tmp_path / "nothing", tmp_path)
+
+
+def two_settings(e_c, r_a) -> pd.DataFrame:
+    """A per-seed table: DQN and DQN + MSR (η=2) over seeds 0.. (the first half of each list DQN's)."""
+    n = len(e_c) // 2
+    index = pd.MultiIndex.from_tuples([(s, k) for s in ("DQN", "DQN + MSR (η=2)") for k in range(n)],
+                                      names=["setting", "seed"])
+    return pd.DataFrame({"E_c": e_c, "R_a": r_a}, index=index, dtype=float)
+
+
+def test_table1_writes_each_setting_s_mean_and_ci_with_the_paper_s_run_beside():
+    from msr_tutorial.analysis import table1
+
+    table = two_settings([100, 200, 300, 310, 320, np.nan], [0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+    t = table1(table, paper="dqn")
+    assert list(t.columns) == ["paper E_c", "E_c", "paper R_a", "R_a", "censored"]
+    assert t["paper E_c"].tolist() == ["4085", "3288"] and t["paper R_a"].tolist() == ["0.4700", "0.4977"]
+    s = settings(table)
+    base = s.loc[("DQN", "E_c")]
+    assert t.loc["DQN", "E_c"] == f"200 [{base['ci_low']:.0f}, {base['ci_high']:.0f}]"
+    assert t.loc["DQN + MSR (η=2)", "R_a"].startswith("0.5000 [")  # R_a with four decimals
+    assert t["censored"].tolist() == ["0", "1"]  # MSR's seed 2 never converged
+    assert list(table1(table, metrics=["R_a"]).columns) == ["R_a"]  # nothing censorable, no paper
+
+
+def test_paired_table_shows_the_complete_case_or_every_seed_kept():
+    from msr_tutorial.analysis import paired_table
+
+    table = two_settings([100, 200, 300, 110, 220, np.nan], [0.1, 0.2, 0.3, 0.2, 0.3, 0.4])
+    stats = paired({"DQN": table}, budget=400)
+    t = paired_table(stats)
+    assert list(t.columns) == ["n", "censored", "MSR − base [95 % CI]", "p", "Holm"]
+    row = t.loc[("DQN", METRICS["E_c"])]
+    assert (row["n"], row["censored"]) == (2, 1) and row["MSR − base [95 % CI]"].startswith("+15 [")
+    assert t.loc[("DQN", METRICS["R_a"]), "MSR − base [95 % CI]"].startswith("+0.1000 [")
+    kept = paired_table(stats, ["E_c"], kept=True)
+    assert len(kept) == 1 and kept.iloc[0]["n"] == 3  # the censored seed counted at episode 401
+    assert kept.iloc[0]["MSR − base [95 % CI]"].startswith(f"+{(10 + 20 + 101) / 3:.0f} [")
+
+
+def test_against_base_pairs_each_setting_with_the_baseline_on_its_own_seeds():
+    from msr_tutorial.analysis import against_base
+
+    index = pd.MultiIndex.from_tuples([("DQN", 0), ("DQN", 1), ("DQN", 2), ("η = 1", 0), ("η = 5", 1), ("η = 5", 2)],
+                                      names=["setting", "seed"])
+    table = pd.DataFrame({"E_c": [1.0, 2, 3, 4, 5, 6]}, index=index)
+    tables, treated = against_base(table, "DQN", {"a": "η = 1", "b": "η = 5"})
+    assert treated == {"a": "η = 1", "b": "η = 5"}
+    assert tables["a"].index.tolist() == [("DQN", 0), ("η = 1", 0)]
+    assert tables["b"].index.tolist() == [("DQN", 1), ("DQN", 2), ("η = 5", 1), ("η = 5", 2)]

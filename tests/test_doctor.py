@@ -42,7 +42,8 @@ def test_the_command_line():
                           timeout=120, env={**env, "RERUN_NOTEBOOK_ASSET": URL}, cwd=ROOT)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert f"FAIL rerun viewer assets: RERUN_NOTEBOOK_ASSET={URL}" in proc.stdout
-    total = 3 + len(doctor.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, reproducibility
+    # versions, packages, kernel; the data/ folders; assets, widgets, reproducibility
+    total = 3 + len(doctor.DATA_FILES) + 3
     assert proc.stdout.splitlines()[-1] == f"1 of {total} checks failed: rerun viewer assets"
 
 

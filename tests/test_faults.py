@@ -170,7 +170,7 @@ def test_a_training_recording_lost_to_a_full_disk_is_remade_by_resume(tmp_path, 
     monkeypatch.undo()
     code, out, _ = cli([*args, "--resume"], capsys)
     assert code == 0 and f"wrote {tmp_path / 'r.rrd'}" in out
-    assert [r["episode"] for r in rollouts_from_recording(tmp_path / "r.rrd", "dqn_msr2_s0")] == [5, 10]
+    assert [r.stage for r in rollouts_from_recording(tmp_path / "r.rrd", "dqn_msr2_s0")] == [5, 10]
 
 
 # 3. --record with --resume keeps the rollouts from before the interruption ---------------------------------------
@@ -196,8 +196,8 @@ def test_record_and_resume_keep_the_earlier_stages(tmp_path, monkeypatch, capsys
     assert code == 130 and "--resume" in err and not (tmp_path / "r.rrd").exists()
     assert leftovers(tmp_path) == [] and list(tmp_path.glob(".r.rrd.stages/stage_*.pt"))
     assert cli([*base, "--record", tmp_path / "r.rrd", "--out", tmp_path / "r", "--resume"], capsys)[0] == 0
-    stages = [r["episode"] for r in rollouts_from_recording(tmp_path / "r.rrd", "dqn_msr2_s0")]
-    assert stages == [r["episode"] for r in rollouts_from_recording(tmp_path / "full.rrd", "dqn_msr2_s0")]
+    stages = [r.stage for r in rollouts_from_recording(tmp_path / "r.rrd", "dqn_msr2_s0")]
+    assert stages == [r.stage for r in rollouts_from_recording(tmp_path / "full.rrd", "dqn_msr2_s0")]
     assert stages == [5, 10, 15, 20, 25, 30]
     assert not list(tmp_path.glob(".*.stages"))  # removed once the recording is written
 

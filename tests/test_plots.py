@@ -8,41 +8,55 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-from msr_tutorial import msr_reward  # noqa: E402
 from msr_tutorial.envs.uav import UAVSpec  # noqa: E402
-from msr_tutorial.plots import plot_curves, plot_lunar_rollout, plot_uav_rollout, seed_matrix  # noqa: E402
+from msr_tutorial.plots import plot_curves, plot_episode, seed_matrix  # noqa: E402
+from msr_tutorial.rollouts import Episode  # noqa: E402
 
 
-def rollout(T=6, **extra):
+def episode(env, T=6, frames=None, **state):
     raw = np.r_[np.full(T - 1, -0.1), 10.0]
-    msr, salt = msr_reward(raw, np.r_[np.nan, raw[:-1]], 2.0, return_mask=True)
-    return {"episode": 7, "raw": raw, "msr": msr, "saltation": salt, **extra}
+    e = Episode(0, 0, None, np.zeros(T, np.int64), raw, True, True, False, state=state, frames=frames or {})
+    return e.labelled(env, "dqn_msr2_s0", 7, 2.0)
 
 
 def test_uav_picture_draws_obstacles_target_path_and_both_series():
     spec = UAVSpec()
     positions = np.c_[np.linspace(1, 3, 7), np.full(7, 1.0)]
-    r = rollout(positions=positions, headings=np.zeros(7), target=np.array([3.2, 1.0]))
-    scene, series = plot_uav_rollout(r, spec)
+    e = episode("uav", positions=positions, headings=np.zeros(7), target=np.array([3.2, 1.0]))
+    scene, series = plot_episode(e)
     circles = [p for p in scene.patches if isinstance(p, plt.Circle)]
     assert len(circles) == len(spec.obstacles) + 1 and tuple(circles[-1].center) == (3.2, 1.0)
     assert np.array_equal(scene.lines[0].get_xydata(), positions)
     raw_line, msr_line, marks = series.lines
-    assert np.array_equal(raw_line.get_ydata(), r["raw"]) and np.array_equal(msr_line.get_ydata(), r["msr"])
+    assert np.array_equal(raw_line.get_ydata(), e.raw_rewards) and np.array_equal(msr_line.get_ydata(), e.msr_rewards)
     assert marks.get_xdata().tolist() == [6]  # only the terminal +10 is a saltation here
+    assert scene.get_title() == "greedy episode after 7 episodes: return 9.5 in 6 steps"
     plt.close("all")
 
 
-def test_lunar_picture_shows_evenly_spaced_frames():
-    frames = np.arange(5)[:, None, None, None] * np.ones((5, 4, 6, 3), np.uint8)
-    r = rollout(frames=frames, frame_steps=np.array([0, 4, 8, 12, 13]))
-    axes = plot_lunar_rollout(r, n_frames=3)
-    assert [ax.get_title() for ax in axes[:3]] == ["step 0", "step 8", "step 13"]
-    assert [int(ax.images[0].get_array()[0, 0, 0]) for ax in axes[:3]] == [0, 2, 4]  # frames 0, 2 and 4 shown
-    assert "return" in axes[3].figure.get_suptitle() and axes[3].get_title() == ""  # the title above the frames
-    fig, grid = plt.subplots(1, 4)
-    plot_lunar_rollout(r, n_frames=3, axes=list(grid), label="DQN")
-    assert grid[3].get_title().startswith("DQN: greedy episode after")
+def test_maze_picture_draws_the_path_from_start_to_its_end():
+    cells = np.array([[0, 0], [0, 1], [1, 1], [2, 1]])
+    picture, _ = plot_episode(episode("maze", T=3, positions=cells), label="DQN + MSR")
+    assert np.array_equal(picture.lines[0].get_xydata(), cells[:, ::-1] + 0.5)  # (row, col) → (x, y) centres
+    assert picture.get_title().startswith("DQN + MSR: greedy episode after 7")
+    plt.close("all")
+
+
+def test_lunar_picture_shows_evenly_spaced_frames_above_the_rewards():
+    frames = {t: np.full((4, 6, 3), k, np.uint8) for k, t in enumerate([0, 4, 8, 12, 13])}
+    states = np.zeros((14, 8))
+    e = episode("lunar", T=13, frames=frames, positions=states[:, :2], states=states)
+    from msr_tutorial.scenes import LunarScene
+
+    scene = LunarScene()
+    scene.n_frames = 3
+    picture, rewards = plot_episode(e, scene=scene)
+    assert [t.get_text() for t in picture.get_xticklabels()] == ["step 0", "step 8", "step 13"]
+    strip = picture.images[0].get_array()
+    assert strip.shape == (4, 3 * 6 + 2 * 8, 3) and [int(strip[0, x, 0]) for x in (0, 14, 28)] == [0, 2, 4]
+    assert picture.get_position().y0 > rewards.get_position().y1  # the frames above the rewards
+    with pytest.raises(ValueError, match="no frames.*frames=True"):
+        plot_episode(episode("lunar", T=13, positions=states[:, :2], states=states))
     plt.close("all")
 
 

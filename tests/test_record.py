@@ -124,17 +124,36 @@ def test_rollouts_read_back_match_a_fresh_rollout(run, tmp_path):
     """The last recorded rollout is the greedy rollout of the final network (deterministic)."""
     trainer, _, _, recorder = run
     back = rollouts_from_recording(recorder.path, "dqn_msr2_s0")
-    assert [r["episode"] for r in back] == [20, 40, 60]
+    assert [r.stage for r in back] == [20, 40, 60]
     (fresh,) = scene_for("maze").rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], stage=60)
-    np.testing.assert_array_equal(back[-1]["positions"], fresh.positions)
-    np.testing.assert_allclose(back[-1]["raw"], fresh.raw_rewards)
-    np.testing.assert_array_equal(back[-1]["saltation"], fresh.saltation)
+    np.testing.assert_array_equal(back[-1].positions, fresh.positions)
+    np.testing.assert_allclose(back[-1].raw_rewards, fresh.raw_rewards)
+    np.testing.assert_array_equal(back[-1].saltation, fresh.saltation)
+
+
+def test_replay_draws_the_stages_it_is_asked_for(run, capsys):
+    import matplotlib.pyplot as plt
+
+    from msr_tutorial.plots import replay
+
+    recorder = run[3]
+    first, last = replay(recorder.path, "dqn_msr2_s0")  # the first and the last stage
+    assert (first.stage, last.stage) == (20, 60) and first.env == "maze" and first.agent == "dqn_msr2_s0"
+    axes = plt.gcf().axes
+    assert len(axes) == 4 and np.array_equal(axes[3].lines[0].get_ydata(), last.raw_rewards)
+    assert np.array_equal(axes[2].lines[0].get_xydata(), last.positions[:, ::-1] + 0.5)
+    picks = [("DQN", "dqn_s0", -1), ("DQN + MSR", "dqn_msr2_s0", 1)]
+    assert [e.stage for e in replay(recorder.path, picks)] == [60, 40]
+    assert [ax.get_title().split(":")[0] for ax in plt.gcf().axes[::2]] == ["DQN", "DQN + MSR"]
+    with pytest.raises(ValueError, match="no rollouts of agent 'nobody'"):
+        replay(recorder.path, "nobody")
+    plt.close("all")
 
 
 def test_greedy_rollout_length_and_end(run):
     trainer = run[0]
     (r,) = scene_for("maze").rollouts(trainer.dqn, [2], ["dqn_msr2_s0"], [2.0], stage=60)
-    assert 1 <= r.steps <= 100 and len(r.positions) == r.steps + 1 and r.q_values.shape == (r.steps, 4)
+    assert 1 <= r.steps <= 100 and len(r.positions) == r.steps + 1 and r.values.shape == (r.steps, 4)
     assert r.success == (tuple(r.positions[-1]) == (7, 7))
 
 
@@ -235,10 +254,10 @@ def lunar_run(tmp_path_factory):
 
 
 def assert_saltation_marks(back: dict, eta: float):
-    prev = np.r_[np.nan, back["raw"][:-1]]
-    msr, changed = msr_reward(back["raw"], prev, eta, return_mask=True)
-    np.testing.assert_allclose(back["msr"], msr, rtol=1e-6)
-    assert np.array_equal(back["saltation"], changed)
+    prev = np.r_[np.nan, back.raw_rewards[:-1]]
+    msr, changed = msr_reward(back.raw_rewards, prev, eta, return_mask=True)
+    np.testing.assert_allclose(back.msr_rewards, msr, rtol=1e-6)
+    assert np.array_equal(back.saltation, changed)
 
 
 def test_uav_recording_has_its_scene(uav_run):
@@ -268,26 +287,26 @@ def test_uav_rollouts_replay_in_the_reference_env(uav_run, tmp_path):
     starts = {}
     for agent, eta in (("dqn_s0", 2.0), ("dqn_msr2_s0", 2.0)):
         back = rollouts_from_recording(path, agent)
-        assert [r["episode"] for r in back] == [2, 3]
+        assert [r.stage for r in back] == [2, 3]
         for r in back:
             env = UAVSearch()
-            env.reset(seed=r["episode"])
-            assert r["positions"].dtype == np.float64 and r["positions"].shape == (len(r["raw"]) + 1, 2)
-            np.testing.assert_allclose(r["positions"][0], env.position, atol=1e-5)
-            np.testing.assert_allclose(r["target"], env.target, atol=1e-5)
-            starts.setdefault(r["episode"], []).append(r["positions"][0])
-            for k, action in enumerate(r["actions"]):
+            env.reset(seed=r.stage)
+            assert r.positions.dtype == np.float64 and r.positions.shape == (len(r.raw_rewards) + 1, 2)
+            np.testing.assert_allclose(r.positions[0], env.position, atol=1e-5)
+            np.testing.assert_allclose(r.state["target"], env.target, atol=1e-5)
+            starts.setdefault(r.stage, []).append(r.positions[0])
+            for k, action in enumerate(r.actions):
                 _, reward, terminated, truncated, _ = env.step(int(action))
-                assert reward == pytest.approx(r["raw"][k], abs=1e-12)
-                np.testing.assert_allclose(r["positions"][k + 1], env.position, atol=1e-4)
-                assert (terminated or truncated) == (k == len(r["actions"]) - 1)
+                assert reward == pytest.approx(r.raw_rewards[k], abs=1e-12)
+                np.testing.assert_allclose(r.positions[k + 1], env.position, atol=1e-4)
+                assert (terminated or truncated) == (k == len(r.actions) - 1)
             assert_saltation_marks(r, eta)
     for first in starts.values():
         np.testing.assert_array_equal(first[0], first[1])
     (model,) = [p for p in save_models(trainer, tmp_path / "models") if p.stem == "dqn_msr2_s0"]
     assert main(["record", "--model", str(model), "--episodes", "2", "--out", str(tmp_path / "model.rrd")]) == 0
     back = rollouts_from_recording(tmp_path / "model.rrd", "dqn_msr2_s0")  # the CLI takes the model's env
-    assert [r["episode"] for r in back] == [0, 1] and not np.allclose(back[0]["target"], back[1]["target"])
+    assert [r.stage for r in back] == [0, 1] and not np.allclose(back[0].state["target"], back[1].state["target"])
 
 
 def test_lunar_recording_has_jpeg_frames_every_kth_step(lunar_run):
@@ -302,10 +321,10 @@ def test_lunar_recording_has_jpeg_frames_every_kth_step(lunar_run):
         media = column(entities[f"{base}/scene/frame"], "EncodedImage:media_type")
         assert set(media) == {"image/jpeg"}
         for r in rollouts_from_recording(path, agent, frames=True):
-            T = len(r["raw"])
-            assert r["states"].shape == (T + 1, 8)
-            assert r["frame_steps"].tolist() == sorted({*range(0, T + 1, 4), T})  # every 4th, first and last
-            assert r["frames"].shape == (len(r["frame_steps"]), 400 // FRAME_DOWNSCALE, 600 // FRAME_DOWNSCALE, 3)
+            T = len(r.raw_rewards)
+            assert r.state["states"].shape == (T + 1, 8) and r.env == "lunar" and r.agent == agent
+            assert sorted(r.frames) == sorted({*range(0, T + 1, 4), T})  # every 4th, first and last
+            assert {f.shape for f in r.frames.values()} == {(400 // FRAME_DOWNSCALE, 600 // FRAME_DOWNSCALE, 3)}
         blobs = column(entities[f"{base}/scene/frame"], "EncodedImage:blob")
         assert all(len(b) < 15_000 for b in blobs)
         assert Image.open(io.BytesIO(bytes(blobs[0]))).format == "JPEG"
@@ -320,21 +339,21 @@ def test_lunar_rewards_replay_and_saltations(lunar_run):
     _, _, path = lunar_run
     for agent in ("dqn_s0", "dqn_msr5_s0"):
         back = rollouts_from_recording(path, agent)
-        assert [r["episode"] for r in back] == [2]
+        assert [r.stage for r in back] == [2]
         for r in back:
             env = gym.make("LunarLander-v3")
-            obs, _ = env.reset(seed=r["episode"])
-            np.testing.assert_allclose(r["states"][0], obs, atol=1e-6)
+            obs, _ = env.reset(seed=r.stage)
+            np.testing.assert_allclose(r.state["states"][0], obs, atol=1e-6)
             rewards, ended = [], False
-            for action in r["actions"]:
+            for action in r.actions:
                 assert not ended
                 obs, reward, terminated, truncated, _ = env.step(int(action))
                 rewards.append(reward)
                 ended = terminated or truncated
             assert ended
-            np.testing.assert_allclose(r["raw"], rewards, atol=1e-9)
-            assert r["raw"].sum() == pytest.approx(sum(rewards))
-            np.testing.assert_allclose(r["states"][-1], obs, atol=1e-6)
+            np.testing.assert_allclose(r.raw_rewards, rewards, atol=1e-9)
+            assert r.raw_rewards.sum() == pytest.approx(sum(rewards))
+            np.testing.assert_allclose(r.state["states"][-1], obs, atol=1e-6)
             assert_saltation_marks(r, 5.0)
 
 

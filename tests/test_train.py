@@ -201,9 +201,20 @@ def test_checkpoint_of_another_version_or_damaged_is_a_clear_error(tmp_path):
 
 def test_an_env_with_a_vector_env_of_its_own_trains_through_the_sync_vector_env():
     """CartPole registers its own vector env (which autoresets); ours go through Gymnasium's sync one."""
+    import gymnasium as gym
+
+    from msr_tutorial.envs import make_env
+
+    vec = make_env("CartPole-v1", 2)
+    assert isinstance(vec.unwrapped, gym.vector.SyncVectorEnv) and vec.metadata["autoreset_mode"].name == "DISABLED"
+    vec.close()
     table = train(Config(env="CartPole-v1", seeds=(0, 1), episodes=3, learning_starts=50, hidden=(8,)),
                   progress=False)
-    assert len(table) == 6 and (table["steps"] > 0).all()
+    assert table.groupby("agent")["episode"].apply(list).tolist() == [[1, 2, 3], [1, 2, 3]]
+    assert (table["raw_return"] == table["steps"]).all()  # CartPole pays +1 a step: no step lost or doubled
+    # every agent steps at every batch step, its next episode starting at once: its episodes end
+    # at the global steps its own step counts add up to
+    assert (table["global_step"] == table.groupby("agent")["steps"].cumsum()).all()
 
 
 def test_greedy_evaluation_during_training_leaves_the_record_table_unchanged(table, tmp_path):

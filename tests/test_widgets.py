@@ -55,18 +55,43 @@ def test_draw_sequence_counts_modified_transitions():
     plt.close(fig)
 
 
-def test_widgets_build_and_redraw():
+def figures_made(monkeypatch) -> list:
+    """The (figure, axes) of every `plt.subplots` call from now on (the widgets keep theirs hidden)."""
+    made, subplots = [], plt.subplots
+    monkeypatch.setattr(plt, "subplots", lambda *a, **k: made.append(subplots(*a, **k)) or made[-1])
+    return made
+
+
+def test_the_eta_slider_redraws_the_thresholds_where_it_stands(monkeypatch):
+    made = figures_made(monkeypatch)
     box = eta_explorer(1.0)
-    slider = box.children[0].children[0]
-    slider.value = 8.0  # triggers a redraw without error
+    ((_, (curve, change)),) = made
+
+    def thresholds():
+        return sorted(line.get_xdata()[0] for line in curve.lines if line.get_linestyle() == "--")
+
+    assert thresholds() == [-1.0, 1.0] and curve.get_legend().get_texts()[0].get_text() == "f(x), η = 1"
+    box.children[0].children[0].value = 8.0
+    assert thresholds() == [-8.0, 8.0] and curve.get_legend().get_texts()[0].get_text() == "f(x), η = 8"
+    x, y = change.lines[0].get_data()
+    assert np.all(y[np.abs(x) <= 8.0] == 0) and np.all(y[np.abs(x) > 8.0] != 0)  # MSR acts beyond ±η only
+
+
+def test_the_curve_selector_draws_what_is_ticked(monkeypatch):
+    made = figures_made(monkeypatch)
     table = pd.DataFrame({"agent": np.repeat(["dqn_s0", "dqn_msr2_s0"], 5), "seed": 0, "algo": "dqn",
                           "msr": np.repeat([False, True], 5), "eta": np.repeat([np.nan, 2.0], 5),
-                          "hit_rate": np.linspace(0, 1, 10)})
+                          "episode": np.tile(np.arange(1, 6), 2), "hit_rate": np.linspace(0, 1, 10)})
     selector = curve_selector(table)
+    ((_, ax),) = made
     pick = selector.children[0].children[0]
     assert pick.options == ("DQN", "DQN + MSR (η=2)") and pick.value == ("DQN", "DQN + MSR (η=2)")
+    assert list(line_colors(ax)) == ["DQN", "DQN + MSR (η=2)"]
     pick.value = ("DQN + MSR (η=2)",)  # redraws with one setting
-    pick.value = ()  # nothing ticked: a hint, no error
+    (line,) = [m for m in ax.lines if m.get_label().startswith("DQN")]
+    assert line.get_label().startswith("DQN + MSR (η=2)") and np.allclose(line.get_ydata(), np.linspace(0, 1, 10)[5:])
+    pick.value = ()  # nothing ticked: a hint, no curve
+    assert [t.get_text() for t in ax.texts] == [widgets.NOTHING_TICKED] and not ax.lines
 
 
 def sweep_table(etas=(0.5, 2.0, 4.0), seeds=2, episodes=5) -> pd.DataFrame:

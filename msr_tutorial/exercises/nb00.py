@@ -6,6 +6,7 @@ its question by `@exercise`."""
 import numpy as np
 
 from ..msr import msr_reward  # noqa: F401  (the setup cell's names, which the solutions use)
+from ..msr import msr_episode
 from ..msr import saltation_x as core_x
 from ._base import Wrong, as_series, close, exercise
 from ._inputs import CRASH_WALK, maze_sweep, maze_walk, random_pairs
@@ -64,16 +65,15 @@ r_prev reset at each episode's start as `MSRTransform` does. The check also show
 be stored if r_prev carried over from the previous episode.
 """)
 def check_00_2(stored_rewards):
-    from ..msr import msr_reward
 
     episodes = [maze_walk(CRASH_WALK), maze_walk((1, 1, 3, 3, 1, 3, 3, 1)), maze_walk((3, 1, 3, 1, 1, 1))]
     eta = 2.0
     mine = stored_rewards(episodes, eta)
     if len(mine) != len(episodes):
         raise Wrong(f"expected one array per episode ({len(episodes)}), got {len(mine)}")
-    ref = [msr_reward(e, np.r_[np.nan, e[:-1]], eta) for e in episodes]
+    ref = [msr_episode(e, eta) for e in episodes]
     flat = np.concatenate(episodes)
-    carried = msr_reward(flat, np.r_[np.nan, flat[:-1]], eta)
+    carried = msr_episode(flat, eta)  # r_prev carried over the episodes' boundaries
     for k, (m, r) in enumerate(zip(mine, ref)):
         m = np.asarray(m, dtype=float)
         if m.shape != r.shape:

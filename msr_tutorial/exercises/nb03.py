@@ -6,6 +6,7 @@ its question by `@exercise`."""
 import numpy as np
 
 from ..msr import msr_reward  # noqa: F401  (the setup cell's names, which the solutions use)
+from ..msr import msr_episode
 from ..msr import saltation_x as core_x
 from ._base import Wrong, as_series, exercise
 from ._inputs import lunar_records, random_episode
@@ -28,13 +29,12 @@ MSR rewrites. On the made-up tail `[0.05, 0.6, -0.3, 10.2, 0.1, 100.0]` with η 
 0.05 → 0.6 step among them, although its change is tiny next to the +100?
 """)
 def check_03_1(rewritten_steps):
-    from ..msr import msr_reward
 
     tail = np.array([0.05, 0.6, -0.3, 10.2, 0.1, 100.0])
     rng = np.random.default_rng(3)
     cases = [(tail, 5.0)] + [(rng.normal(0, 2, 40) * rng.choice([0.1, 1, 10], 40), eta) for eta in (1, 2, 5, 10)]
     for rewards, eta in cases:
-        _, changed = msr_reward(rewards, np.r_[np.nan, rewards[:-1]], eta, return_mask=True)
+        _, changed = msr_episode(rewards, eta, return_mask=True)
         ref = np.flatnonzero(changed) + 1
         mine = np.asarray(rewritten_steps(rewards, eta)).astype(int).ravel()
         if not np.array_equal(np.sort(mine), ref):
@@ -64,7 +64,6 @@ random LunarLander episode.
 def check_03_2(absolute_mask):
     import gymnasium as gym
 
-    from ..msr import msr_reward
 
     rng = np.random.default_rng(4)
     for c in (0.5, 5.0, 50.0):
@@ -77,7 +76,7 @@ def check_03_2(absolute_mask):
             raise Wrong(f"at c = {c}: {int(np.sum(mine != ref)) if mine.shape == ref.shape else 'a shape'} "
                         f"difference(s) from the expected mask. Hint: {hint}")
     rewards, _ = random_episode(gym.make("LunarLander-v3"), 0)
-    relative = msr_reward(rewards, np.r_[np.nan, rewards[:-1]], 5.0, return_mask=True)[1]
+    relative = msr_episode(rewards, 5.0, return_mask=True)[1]
     absolute = np.asarray(absolute_mask(rewards, 5.0), dtype=bool)
     return (f"a random LunarLander-v3 episode (seed 0, {len(rewards)} steps): MSR (η = 5) rewrites "
             f"{relative.sum()} steps, the absolute rule |Δr| > 5 rewrites {absolute.sum()} "

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from ..msr import msr_reward  # noqa: F401  (the setup cell's names, which the solutions use)
+from ..msr import msr_episode
 from ..msr import saltation_x as core_x
 from ._base import Wrong, close, exercise
 from ._inputs import random_episode
@@ -73,14 +74,13 @@ def check_04a_2(count_rewrites):
     import gymnasium as gym
 
     from .. import envs  # noqa: F401
-    from ..msr import msr_reward
 
     def reference(env_kwargs, episodes, eta):
         env = gym.make("msr_tutorial/UAVSearch-v0", **env_kwargs)
         modified = total = terminal = 0
         for k in range(episodes):
             rewards, term = random_episode(env, k)
-            mask = msr_reward(rewards, np.r_[np.nan, rewards[:-1]], eta, return_mask=True)[1]
+            mask = msr_episode(rewards, eta, return_mask=True)[1]
             modified, total, terminal = modified + int(mask.sum()), total + len(rewards), terminal + int(
                 mask[-1] and term)
         return modified, total, terminal
