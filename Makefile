@@ -40,13 +40,11 @@ doctor: $(STAMP)
 	$(PY) -m msr_tutorial doctor
 
 # Unit tests on every core (pytest-xdist; conftest.py says what runs beside what; TEST_JOBS=1: one
-# after another), then every notebook top to bottom in quick mode, one at a time (nbval, lax: only
-# cells marked NBVAL_CHECK_OUTPUT are compared; under xdist a worker whose queue runs dry tears the
-# notebook's kernel down between cells, so the notebooks run in one process).
+# after another) and, beside them in a process of their own, every notebook top to bottom in quick
+# mode (nbval, lax: only cells marked NBVAL_CHECK_OUTPUT are compared): tests/run.py says why.
 TEST_JOBS ?= auto
 test: $(STAMP)
-	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup tests
-	MSR_QUICK=1 RERUN_NOTEBOOK_ASSET=serve-local $(PY) -m pytest --nbval-lax --nbval-kernel-name $(KERNEL) notebooks
+	TEST_JOBS=$(TEST_JOBS) $(PY) tests/run.py
 
 # The fast tier, for contributors between commits: no slow, browser, Ray or notebook tests.
 check: $(STAMP)

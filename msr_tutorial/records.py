@@ -19,6 +19,7 @@ import gzip
 import io
 import json
 import os
+import re
 import tempfile
 import warnings
 import zlib
@@ -153,18 +154,34 @@ def write_table(path: str | os.PathLike, table, columns) -> None:
     else:
         _check_lengths(table, columns)
         df = pd.DataFrame({c: table[c] for c in columns})
-    out = {}
+    data = _csv_text(df).encode()
+    atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
+
+
+_NEEDS_QUOTES = re.compile(r'[,"\r\n]')
+
+
+def _csv_text(df: pd.DataFrame) -> str:
+    """The CSV text of `df`: bools as 0/1, floats as `repr` (the shortest text that reads back to
+    the same float), a header line, "\n" after every row. Joined here where no text field needs
+    quoting (the record tables); else pandas' `to_csv` writes the same fields (and quotes)."""
+    fields, plain = [], not _NEEDS_QUOTES.search("".join(map(str, df.columns)))
     for c in df.columns:
         col = df[c]
         if col.dtype.kind == "b":
-            out[c] = col.astype("int64")
+            fields.append(np.where(col.to_numpy(), "1", "0").tolist())
         elif col.dtype.kind == "f":
-            out[c] = pd.Series([repr(v) for v in col.tolist()], index=col.index, dtype=object)
+            fields.append([repr(v) for v in col.tolist()])
+        elif col.dtype.kind in "iu":
+            fields.append([str(v) for v in col.tolist()])
         else:
-            out[c] = col
-    text = pd.DataFrame(out, columns=list(df.columns)).to_csv(index=False, lineterminator="\n")
-    data = text.encode()
-    atomic_write_bytes(path, gzip.compress(data, mtime=0) if str(path).endswith(".gz") else data)
+            values = col.tolist()
+            plain = plain and all(type(v) is str and v and not _NEEDS_QUOTES.search(v) for v in values)
+            fields.append(values)
+    if plain:
+        return ",".join(map(str, df.columns)) + "\n" + "".join([",".join(row) + "\n" for row in zip(*fields)])
+    out = {c: pd.Series(f, index=df.index, dtype=object) for c, f in zip(df.columns, fields)}
+    return pd.DataFrame(out, columns=list(df.columns)).to_csv(index=False, lineterminator="\n")
 
 
 def _parse(col: pd.Series, typ, name: str, path: Path) -> pd.Series:

@@ -19,6 +19,14 @@ pytestmark = [pytest.mark.slow, pytest.mark.ray]  # ../conftest.py: the tiers (o
 SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
 
 
+@pytest.fixture(scope="module")
+def local_300(tmp_path_factory):
+    """The local run the interrupted Ray studies must end with (trained once: one worker runs the Ray tests)."""
+    out = tmp_path_factory.mktemp("local")
+    study.run_study("maze", out, progress=False, seeds=(0, 1), episodes=300, eval_episodes=3, checkpoint_every=500)
+    return out
+
+
 def _same_part(a: Path, b: Path):
     """Two part folders hold the same results: tables byte for byte, models with the same weights."""
     for name in ("records.csv.gz", "greedy_eval.csv.gz"):
@@ -62,7 +70,7 @@ def _cli(*args, **kw):
 
 @pytest.mark.ray
 @pytest.mark.slow
-def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tmp_path):
+def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tmp_path, local_300):
     """The chunk of seed 0 is killed (SIGKILL to its Ray worker) after its first checkpoint; Ray
     runs the task again, it resumes from the checkpoint, and the merged part equals a local run."""
     args = ["--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500"]
@@ -79,14 +87,12 @@ def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tm
     assert run.returncode == 0, err[-2000:]
     assert "eta_sweep: 3600 rows for 12 agents" in out
     assert "3600/3600" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
-    study.run_study("maze", tmp_path / "local", progress=False, seeds=(0, 1), episodes=300, eval_episodes=3,
-                    checkpoint_every=500)
-    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+    _same_part(local_300 / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
 @pytest.mark.ray
 @pytest.mark.slow
-def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
+def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path, local_300):
     """SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
     the same command again skips what is done, resumes the rest and ends with the local run's files."""
     args = ["study", "maze", "--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500",
@@ -103,9 +109,7 @@ def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path):
     again = _cli(*args)
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err[-2000:]
-    study.run_study("maze", tmp_path / "local", progress=False, seeds=(0, 1), episodes=300, eval_episodes=3,
-                    checkpoint_every=500)
-    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+    _same_part(local_300 / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
 def _ray_running() -> bool:

@@ -47,24 +47,37 @@ def row(**changes) -> dict:
     return {**base, **changes}
 
 
+def test_the_committed_tables_are_found():
+    assert len(TABLES) >= 30
+
+
 @pytest.mark.slow
-def test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes(tmp_path):
+@pytest.mark.parametrize("path", TABLES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes(path, tmp_path):
     """Every table under data/ and tests/data/: read, then written again (uncompressed, so the
     comparison is of the CSV bytes), gives the file's own bytes; and the values are those of a
     plain `csv` + `float()` parse of the text, as the numpy reader before pandas gave them."""
-    assert len(TABLES) >= 30
-    for path in TABLES:
-        columns = schema(path)
-        table = read_table(path, columns)
-        assert {c: str(t) for c, t in table.dtypes.items()} == {c: DTYPES[t] for c, t in columns.items()}, path
-        write_table(tmp_path / "again.csv", table, columns)
-        text = text_of(path)
-        assert (tmp_path / "again.csv").read_text() == text, path
-        if path.parent.name == "data":  # the small tables: value by value against the stdlib parse
-            rows = list(csv.reader(io.StringIO(text)))[1:]
-            for j, (c, typ) in enumerate(columns.items()):
-                expected = [typ(r[j]) if typ is not bool else r[j] == "1" for r in rows]
-                np.testing.assert_array_equal(table[c], np.array(expected), err_msg=f"{path} {c}")
+    columns = schema(path)
+    table = read_table(path, columns)
+    assert {c: str(t) for c, t in table.dtypes.items()} == {c: DTYPES[t] for c, t in columns.items()}, path
+    write_table(tmp_path / "again.csv", table, columns)
+    text = text_of(path)
+    assert (tmp_path / "again.csv").read_text() == text, path
+    if path.parent.name == "data":  # the small tables: value by value against the stdlib parse
+        rows = list(csv.reader(io.StringIO(text)))[1:]
+        for j, (c, typ) in enumerate(columns.items()):
+            expected = [typ(r[j]) if typ is not bool else r[j] == "1" for r in rows]
+            np.testing.assert_array_equal(table[c], np.array(expected), err_msg=f"{path} {c}")
+
+
+def test_text_that_needs_quotes_is_written_as_pandas_writes_it(tmp_path):
+    table = pd.DataFrame({"agent": ["a,b", 'say "hi"', "plain", ""], "x": [0.1, float("nan"), 1e16, -0.0],
+                          "n": [1, 2, 3, 4], "ok": [True, False, True, False]})
+    write_table(tmp_path / "t.csv", table, ["agent", "x", "n", "ok"])
+    expected = table.assign(x=[repr(v) for v in table["x"]], ok=table["ok"].astype(int))
+    assert (tmp_path / "t.csv").read_text() == expected.to_csv(index=False, lineterminator="\n")
+    write_table(tmp_path / "plain.csv", table.iloc[2:3], ["agent", "x", "n", "ok"])
+    assert (tmp_path / "plain.csv").read_text() == "agent,x,n,ok\nplain,1e+16,3,1\n"
 
 
 def test_gzip_files_are_deterministic_and_atomic(tmp_path):

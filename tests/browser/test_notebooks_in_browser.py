@@ -10,12 +10,12 @@ Screenshots (tests/browser/screenshots/):
   Train (quick mode: η = 2, 2 seeds, 200 episodes), `02_playground.png` the whole widget after;
   asserted: nothing trained before the press, the plot changes (the curves appear), the progress
   bar fills, the E_c table and the paired table appear, and the button is enabled again.
-- `00_doctor.png`: notebook 00's first code cell, `doctor.report()`; asserted: all of its checks
-  passed (one line per data/ folder: their number follows doctor.DATA_FILES) in the browser's kernel.
+- `00_doctor.png`: notebook 00's first code cell, `doctor.report()` (notebook 00 runs once for it,
+  the viewer and the exercise); asserted: all of its checks passed (one line per data/ folder: their number follows doctor.DATA_FILES) in the browser's kernel.
 - `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
-  see `test_00_viewer_shows_the_files_blueprint`): the file's blueprint, one recording.
+  see `test_00_doctor_viewer_and_an_exercise`): the file's blueprint, one recording.
 - `03_fig8.png`: notebook 03's saved Fig. 8 as it opens (with the saved paired table and verdict
   asserted shown); `03_viewer.png`: its inline viewer after Run All, asserted as for 00.
 """
@@ -296,33 +296,19 @@ def student_solves_an_exercise(p):
     check_cell.screenshot(path=str(SHOTS / "00_exercise_solved.png"))
 
 
-def test_00_doctor_and_an_exercise(page, lab):
-    """Notebook 00 run in the browser: its first cell, the doctor, passes every check, and a student
-    solves exercise 00.1 in the editor."""
-    p = page.page
-    open_notebook(p, lab, "00_start_here.ipynb")
-    run_all(p, "00")
-    doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
-    wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
-    from msr_tutorial import doctor as checklist
+def test_00_doctor_viewer_and_an_exercise(page, lab):
+    """Notebook 00 run in the browser (one Run All for the three checks): its first cell, the doctor,
+    passes every check; its inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout
+    saved with it (`record.make_blueprint`), as one recording; and a student solves exercise 00.1
+    in the editor.
 
-    total = 3 + len(checklist.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, repro
-    assert f"all {total} checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
-    doctor.screenshot(path=str(SHOTS / "00_doctor.png"))
-    student_solves_an_exercise(p)
-    assert page.own_errors() == []
-
-
-def test_00_viewer_shows_the_files_blueprint(page, lab):
-    """Notebook 00's inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout saved
-    with it (`record.make_blueprint`), as one recording.
-
-    How the assertion tells the two apart: the test asks the viewer itself, through rerun's web viewer
-    API (`WebViewer.get_state`, `get_blueprint`: "the blueprint of what is on screen"), which views
-    and containers it shows. The file's blueprint has two tabs named "rollouts (timeline: frame)" and
-    "training (timeline: episode)" and five views with our names ("reward: raw vs MSR", "Q(s, ·)", ...);
-    rerun's automatic layout, which a lost blueprint falls back to, has no such names (one unnamed grid
-    container; views named after entity paths, "…/charts/hit_rate") and a view per entity group.
+    How the viewer's assertion tells the file's layout from rerun's own: the test asks the viewer
+    itself, through rerun's web viewer API (`WebViewer.get_state`, `get_blueprint`: "the blueprint
+    of what is on screen"), which views and containers it shows. The file's blueprint has two tabs
+    named "rollouts (timeline: frame)" and "training (timeline: episode)" and five views with our
+    names ("reward: raw vs MSR", "Q(s, ·)", ...); rerun's automatic layout, which a lost blueprint
+    falls back to, has no such names (one unnamed grid container; views named after entity paths,
+    "…/charts/hit_rate") and a view per entity group.
     Fails on the `show` of 2026-12-14 (the file sent as a message once the kernel heard "ready", the
     size set after the widget's opening) in 7 of 13 runs on a loaded machine: the page had lost every
     change and message after the widget's opening (the viewer at its minimum size, 200 px, on rerun's
@@ -335,6 +321,14 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "00_start_here.ipynb")
     run_all(p, "00")
+    doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
+    wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
+    from msr_tutorial import doctor as checklist
+
+    total = 3 + len(checklist.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, repro
+    assert f"all {total} checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
+    doctor.screenshot(path=str(SHOTS / "00_doctor.png"), timeout=60_000)
+
     state, blueprint = viewer_state(p, "00")
     names = sorted(v.get("name") or "" for v in state["views"])
     assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
@@ -342,6 +336,7 @@ def test_00_viewer_shows_the_files_blueprint(page, lab):
     assert len(state["views"]) == 5, names
     assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
 
+    student_solves_an_exercise(p)
     assert page.own_errors() == []
 
 
