@@ -11,7 +11,8 @@ Screenshots (tests/browser/screenshots/):
   asserted: nothing trained before the press, the plot changes (the curves appear), the progress
   bar fills, the E_c table and the paired table appear, and the button is enabled again.
 - `00_doctor.png`: notebook 00's first code cell, `doctor.report()` (notebook 00 runs once for it,
-  the viewer and the exercise); asserted: all of its checks passed (one line per data/ folder: their number follows doctor.DATA_FILES) in the browser's kernel.
+  the viewer and the exercise); asserted: all of its checks passed (one line per data/ folder:
+  their number follows doctor.DATA_FILES) in the browser's kernel.
 - `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
