@@ -1,4 +1,5 @@
-# The two commands of the README: `make lab` and `make test`. Both build .venv on first use.
+# The README's commands are course.py's (`python3 course.py lab`, `... test`; it needs only Python): these
+# targets call it, so make and course.py build .venv and run the tests the same way.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -7,48 +8,33 @@ KERNEL := msr-tutorial
 
 # WHEELHOUSE=DIR: install from the wheels in DIR only (made by `make wheelhouse`), no network.
 WHEELHOUSE ?=
-OFFLINE := $(if $(WHEELHOUSE),--no-index --find-links $(WHEELHOUSE))
+COURSE := WHEELHOUSE=$(WHEELHOUSE) $(PYTHON) course.py
 
-.PHONY: lab lab-settings test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
+.PHONY: lab test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
 	wheelhouse clean
 
-venv: $(STAMP)
+# .venv from environment.txt, this package (editable), the kernel `msr-tutorial` and JupyterLab's settings
+# for it (no news toast, no update check): course.py build_venv.
+venv $(STAMP): environment.txt pyproject.toml
+	$(COURSE) venv
 
-$(STAMP): environment.txt pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet $(OFFLINE) -r environment.txt
-	$(PY) -m pip install --quiet $(OFFLINE) --no-deps --no-build-isolation -e .
-	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (msr-tutorial)"
-	$(MAKE) --no-print-directory lab-settings
-	touch $(STAMP)
-
-# JupyterLab's defaults for this venv: no "get notified about Jupyter news?" toast over the outputs,
-# no update check (a room without internet; JupyterLab's overrides.json, the app-wide settings).
-LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.json
-lab-settings:
-	mkdir -p $(dir $(LAB_SETTINGS))
-	printf '%s\n' '{"@jupyterlab/apputils-extension:notification": {"fetchNews": "false", "checkForUpdates": false}}' \
-		> $(LAB_SETTINGS)
-
-# --allow-root only where make runs as root (containers, course VMs).
-lab: $(STAMP)
-	cd notebooks && RERUN_NOTEBOOK_ASSET=serve-local ../$(VENV)/bin/jupyter lab \
-		$(if $(filter 0,$(shell id -u)),--allow-root) 00_start_here.ipynb
+lab:
+	$(COURSE) lab
 
 # The pre-flight checklist: versions, the kernel, data/, the viewer's offline assets, the widgets' front end.
-doctor: $(STAMP)
-	$(PY) -m msr_tutorial doctor
+doctor:
+	$(COURSE) doctor
 
 # Unit tests on every core (pytest-xdist; conftest.py says what runs beside what; TEST_JOBS=1: one
 # after another) and, beside them in a process of their own, every notebook top to bottom in quick
 # mode (nbval, lax: only cells marked NBVAL_CHECK_OUTPUT are compared): tests/run.py says why.
 TEST_JOBS ?= auto
-test: $(STAMP)
-	TEST_JOBS=$(TEST_JOBS) $(PY) tests/run.py
+test:
+	TEST_JOBS=$(TEST_JOBS) $(COURSE) test
 
 # The fast tier, for contributors between commits: no slow, browser, Ray or notebook tests.
-check: $(STAMP)
-	MSR_QUICK=1 $(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup -m "not slow and not browser and not ray and not notebook" tests
+check:
+	TEST_JOBS=$(TEST_JOBS) $(COURSE) check
 
 # Before committing a notebook: remove the saved widget state and the outputs that only make sense live
 # (they point at the last session's ports; msr_tutorial/nbclean.py says what exactly; a test checks).

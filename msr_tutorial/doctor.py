@@ -116,7 +116,7 @@ def check_python() -> Check:
     if tuple(sys.version_info[:2]) == PYTHON:
         return Check("python", True, f"{version} ({_shown(sys.executable)})")
     return Check("python", False, f"{version} ({sys.executable}), the pinned environment is Python {wanted}",
-                 f"make the venv with Python {wanted}: make clean venv PYTHON=python{wanted}")
+                 f"make the venv with Python {wanted}: delete .venv, then python{wanted} course.py venv")
 
 
 def _pins(path: Path) -> list[tuple[str, str, list[str]]]:
@@ -161,7 +161,7 @@ def check_packages(root: Path = ROOT) -> Check:
     fix = f"install the pinned set: {sys.executable} -m pip install -r {path}"
     venv = root / ".venv" / "bin" / "python"
     if sys.prefix == sys.base_prefix and venv.exists():  # not in a venv, and the project's is there
-        fix = f"run it in the project's venv: {venv} -m msr_tutorial doctor (make doctor)"
+        fix = f"run it in the project's venv: {venv} -m msr_tutorial doctor (python3 course.py doctor)"
     try:
         pins = _pins(path)
     except (OSError, ValueError) as e:

@@ -32,7 +32,9 @@ def main(argv: list[str]) -> int:
     notebooks_cmd = [sys.executable, "-m", "pytest", "--nbval-lax", "--nbval-kernel-name", KERNEL, "notebooks"]
     units_cmd = [sys.executable, "-m", "pytest", "-n", jobs, "--dist", "loadgroup", "tests", *argv]
     with tempfile.TemporaryFile("w+", encoding="utf-8") as log:
-        notebooks = subprocess.Popen(notebooks_cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+        # at a lower priority: the unit tests are the longer path, the notebooks fill the cores' idle time
+        nice = {"preexec_fn": lambda: os.nice(10)} if hasattr(os, "nice") else {}
+        notebooks = subprocess.Popen(notebooks_cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT, **nice)
         try:
             units = subprocess.call(units_cmd, env=env, cwd=ROOT)
             print("\nthe notebooks (nbval, quick mode), which ran beside the unit tests:", flush=True)

@@ -57,7 +57,9 @@ def test_every_notebook_names_the_kernel_make_lab_registers():
 
     assert doctor.KERNEL == KERNELSPEC["name"]
     assert f"'{KERNELSPEC['display_name']}'" in doctor.KERNEL_INSTALL
-    assert f'--name $(KERNEL) --display-name "{KERNELSPEC["display_name"]}"' in (ROOT / "Makefile").read_text()
+    import course
+
+    assert (course.KERNEL, course.KERNEL_DISPLAY) == (KERNELSPEC["name"], KERNELSPEC["display_name"])
     nb = {"metadata": {"kernelspec": {"display_name": "msr-tutorial", "language": "python", "name": "msr-tutorial"}},
           "cells": []}
     assert any("kernelspec" in p for p in problems(nb))
