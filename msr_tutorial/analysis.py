@@ -288,17 +288,20 @@ def _with_ci(mean, low, high, fmt: str) -> str:
     return "–" if not np.isfinite(mean) else f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
 
 
-def table1(per_seed_table: pd.DataFrame, paper: str | None = None, metrics=None) -> pd.DataFrame:
+def table1(per_seed_table: pd.DataFrame, paper: str | None = None, metrics=None, seeds: bool = False) -> pd.DataFrame:
     """Table 1 as the notebooks show it: one row per setting of a per-seed table (`per_seed` or
     `lunar_per_seed`), a column per metric (`metrics`, default all of the table's, named by
     `SHORT_NAMES`) holding "mean [95 % CI]" over the seeds (`settings`), and "censored": the seeds
     without a value of each convergence metric, "a/b/…" in column order. With `paper` (a key of
     `PAPER_TABLE1`) the paper's E_c and R_a stand before ours ("paper E_c", "paper R_a"), the
-    baseline's in the first row and MSR's in the second."""
+    baseline's in the first row and MSR's in the second. `seeds`: a first column with each
+    setting's number of seeds."""
     metrics = list(per_seed_table.columns if metrics is None else metrics)
     summary = settings(per_seed_table[metrics])
     names = list(summary.index.unique("setting"))
     out = pd.DataFrame(index=pd.Index(names, name="setting"))
+    if seeds:
+        out["seeds"] = per_seed_table.groupby(level="setting", sort=False).size().loc[names].to_numpy()
     for metric in metrics:
         if paper is not None and metric in PAPER_TABLE1[paper]:
             values = PAPER_TABLE1[paper][metric]

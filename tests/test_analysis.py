@@ -315,6 +315,7 @@ def test_table1_writes_each_setting_s_mean_and_ci_with_the_paper_s_run_beside():
     assert t.loc["DQN + MSR (η=2)", "R_a"].startswith("0.5000 [")  # R_a with four decimals
     assert t["censored"].tolist() == ["0", "1"]  # MSR's seed 2 never converged
     assert list(table1(table, metrics=["R_a"]).columns) == ["R_a"]  # nothing censorable, no paper
+    assert table1(table.iloc[:5], metrics=["R_a"], seeds=True)["seeds"].tolist() == [3, 2]
 
 
 def test_paired_table_shows_the_complete_case_or_every_seed_kept():
