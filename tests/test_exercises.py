@@ -179,3 +179,17 @@ def answer(a, b=2):
         solution_source(source, "09.2")
     with pytest.raises(ValueError, match="must define a function"):
         stub_of("import math")
+
+
+def test_a_one_sided_msr_reward_is_told_its_logic_error_first(capsys):
+    """02.1: an answer that ignores the negative jumps hears that first, on a case whose numbers
+    make it plain (r_prev = 10 → r_t = 1), not on a 4e-9 corner case that reads as rounding."""
+    from msr_tutorial.exercises.nb02 import my_msr_reward
+
+    def one_sided(r_t, r_prev, eta):
+        return r_t if r_t < r_prev else my_msr_reward(r_t, r_prev, eta)
+
+    assert not check("02.1", one_sided)
+    out = capsys.readouterr().out
+    assert "Hint: you left a saltation unchanged (x > eta OR x < -eta" in out
+    assert "The first case that shows it: r_t=1.0, r_prev=10.0, eta=2.0" in out

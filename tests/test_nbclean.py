@@ -1,5 +1,7 @@
 """Saved notebooks carry no widget state or live-only outputs (`make strip-notebooks` removes them)."""
 
+import json
+import re
 from pathlib import Path
 
 import pytest
@@ -64,3 +66,36 @@ def test_every_notebook_names_the_kernel_make_lab_registers():
           "cells": []}
     assert any("kernelspec" in p for p in problems(nb))
     assert clean(nb)["metadata"]["kernelspec"] == KERNELSPEC and not problems(clean(nb))
+
+
+MACHINE_PATH = re.compile(r"(?<![\w.])(/(?:home|root|work|tmp|Users|opt|private|var/folders)/|[A-Za-z]:\\\\Users\\\\)")
+"""An absolute path that names one machine's layout (a home, a checkout, a temporary folder)."""
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_saved_outputs_carry_no_machine_specific_paths(path):
+    """The committed outputs are a student's first view: "data/runs/...", never /root/msr/data/..."""
+    for k, cell in enumerate(json.loads(path.read_text())["cells"]):
+        for out in cell.get("outputs", []):
+            texts = [out.get("text", "")] + [v for m, v in out.get("data", {}).items() if m.startswith("text/")]
+            for text in texts:
+                text = "".join(text) if isinstance(text, list) else text
+                hit = MACHINE_PATH.search(text) or re.search(re.escape(str(ROOT)), text)
+                assert not hit, f"{path.name} cell {k}: {text[max(0, hit.start() - 60):hit.end() + 60]!r}"
+
+
+TABLE_ROW = re.compile(r"\S {2,}\S.*\S {2,}\S")
+"""A printed line with two gaps of two or more spaces between its fields: a row of a table."""
+TABLE_WIDTH = 100
+"""JupyterLab wraps a wider output line at 1280 px, and a wrapped table no longer lines up."""
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_printed_tables_fit_100_characters(path):
+    for k, cell in enumerate(json.loads(path.read_text())["cells"]):
+        if "getsource" in "".join(cell["source"]):  # a listing of the core's code, at its own line length
+            continue
+        for out in cell.get("outputs", []):
+            text = "".join(out.get("text", "")) + "".join(out.get("data", {}).get("text/plain", ""))
+            wide = [line for line in text.splitlines() if len(line) > TABLE_WIDTH and TABLE_ROW.search(line)]
+            assert not wide, f"{path.name} cell {k}: a table row of {len(wide[0])} characters: {wide[0][:80]!r}..."

@@ -41,21 +41,24 @@ on many random cases and prints a hint at the first mismatch.
 """)
 def check_02_1(my_msr_reward):
 
-    edge = [(1.0, 1.0, 0.5), (0.0, 1.0, 2.0), (1.0, 0.0, 2.0), (-1e-8, 1.0, 2.0), (5.0, float("nan"), 2.0),
-            (10.0, 1.0, 2.0), (1.0, 10.0, 2.0), (-100.0, 0.5, 2.0), (0.3, 0.5, 2.0)]
+    # the plain cases first (each side of a jump, no jump, a first step), then the corner ones, so
+    # that a logic error shows on a case whose numbers make it plain
+    edge = [(1.0, 1.0, 0.5), (10.0, 1.0, 2.0), (1.0, 10.0, 2.0), (-100.0, 0.5, 2.0), (0.3, 0.5, 2.0),
+            (5.0, float("nan"), 2.0), (0.0, 1.0, 2.0), (1.0, 0.0, 2.0), (-1e-8, 1.0, 2.0)]
     rng = np.random.default_rng(0)
     random = rng.normal(0, 5, (2000, 2)) * rng.choice([0.01, 1, 100], (2000, 2))
     random = np.c_[random, rng.choice([0.5, 1, 2, 5], 2000)]
-    hints = {"unchanged": "no saltation here (|x| <= eta, equal rewards, or a first step): return r_t unchanged",
-             "missed": "this is a saltation (x > eta OR x < -eta): you returned r_t unchanged",
-             "formula": "inside: r* = r' + (arctan(x*pi/2/eta) - lambda) * |r'|, with r' = r + sigma and "
-                        "lambda = sgn(r_t - r_prev)"}
+    hints = {"unchanged": "you changed a reward that MSR leaves alone (no saltation: |x| <= eta, equal rewards, "
+                          "or a first step with r_prev = NaN: return r_t unchanged)",
+             "missed": "you left a saltation unchanged (x > eta OR x < -eta: both sides of a jump count)",
+             "formula": "a saltation's new value is off: r* = r' + (arctan(x*pi/2/eta) - lambda) * |r'|, with "
+                        "r' = r + sigma and lambda = sgn(r_t - r_prev)"}
     for r_t, r_prev, eta in edge + [tuple(c) for c in random]:
         mine, ref = my_msr_reward(r_t, r_prev, eta), msr_reward(r_t, r_prev, eta)
         if not math.isclose(mine, ref, rel_tol=1e-9, abs_tol=1e-12):
             hint = hints["unchanged" if ref == r_t else "missed" if mine == r_t else "formula"]
-            raise Wrong(f"mismatch at r_t={r_t!r}, r_prev={r_prev!r}, eta={eta}: yours {mine!r}, core {ref!r} "
-                        f"(off by {mine - ref:.3g}). Hint: {hint}")
+            raise Wrong(f"Hint: {hint}. The first case that shows it: r_t={r_t!r}, r_prev={r_prev!r}, eta={eta}: "
+                        f"yours {mine!r}, the core's {ref!r}")
     return f"all {len(edge) + len(random)} cases match the core"
 
 
