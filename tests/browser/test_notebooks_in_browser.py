@@ -1,4 +1,5 @@
-"""What a student sees: notebooks 02, 00 and 03 opened, run and used in a real browser (see conftest).
+"""What a student sees: notebooks 02, 00 and 03 opened, run and used in a real browser (see conftest);
+04a and 04b opened. Every notebook opened is checked to open unmodified, with no news toast.
 
 Screenshots (tests/browser/screenshots/):
 - `02_eta_before.png`, `02_eta_after.png`: the η explorer before and after one → key on its slider;
@@ -55,6 +56,12 @@ def open_notebook(page, lab, name: str):
     text = page.locator(".jp-Notebook").inner_text()
     for stale in ("VBox(children=", "Viewer object at 0x", "Error displaying widget"):  # saved widget leftovers
         assert stale not in text, f"{name} shows {stale!r} before it runs"
+    # Nothing nags as it opens: the notebook is not "modified" (JupyterLab marks the tab so when it
+    # rewrites a kernelspec that differs from the registered kernel's, and asks "Save your work?" on
+    # close), and no "get notified about Jupyter news?" toast covers the outputs (course.py's settings).
+    time.sleep(2)  # the kernelspec is rewritten, if at all, a moment after the kernel starts
+    assert page.locator(".lm-TabBar-tab.jp-mod-dirty").count() == 0, f"{name} opens modified"
+    assert page.get_by_text("Jupyter news").count() == 0, "JupyterLab asks about its news"
 
 
 def run_all(page, name: str):
@@ -371,4 +378,12 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
     assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
     assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    assert page.own_errors() == []
+
+
+@pytest.mark.parametrize("name", ["04a_uav_task_and_learners.ipynb", "04b_uav_table1.ipynb"])
+def test_the_uav_notebooks_open_without_a_nag(page, lab, name):
+    """04a and 04b as they open (`open_notebook`'s checks: not modified, no news toast, no saved
+    widget leftovers); 00, 02 and 03 are opened by the tests above."""
+    open_notebook(page.page, lab, name)
     assert page.own_errors() == []
