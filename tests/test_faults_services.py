@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from urllib.parse import unquote
 
@@ -25,18 +26,29 @@ RRD = ROOT / "data/recordings/maze_dqn_msr.rrd"
 
 
 @contextlib.contextmanager
-def taken(*ports):
-    """Each of `ports` taken on 127.0.0.1 while the block runs (by a listening socket of this test, or
-    already by someone else: taken either way)."""
+def taken(*ports, patience: float = 10.0):
+    """Each of `ports` taken on 127.0.0.1 while the block runs: by a listening socket of this test, or,
+    where someone else has held it for `patience` seconds, by them. A port busy for a moment only (a
+    test on another worker probing it with `viewer._free`, a viewer shutting down) is waited for and
+    then held here, and one in TIME_WAIT is held too: else it could count as free during the block
+    (`viewer._free` binds with SO_REUSEADDR, as rerun does), and the viewer under test take it."""
     with contextlib.ExitStack() as stack:
         for port in ports:
             s = stack.enter_context(socket.socket())
-            try:
-                s.bind(("127.0.0.1", port))
-                s.listen()
-            except OSError as e:
-                if e.errno != errno.EADDRINUSE:
-                    raise
+            if os.name == "posix":  # as rerun binds: a port left in TIME_WAIT can be held here too
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            deadline = time.monotonic() + patience
+            while True:
+                try:
+                    s.bind(("127.0.0.1", port))
+                    s.listen()
+                    break
+                except OSError as e:
+                    if e.errno != errno.EADDRINUSE:
+                        raise
+                    if time.monotonic() > deadline:
+                        break
+                    time.sleep(0.1)
         yield
 
 
