@@ -95,18 +95,12 @@ def plot_episode(episode, axes=None, title: str = "", label: str = "", env_kwarg
     `title` (default: the stage, return and length) goes on the picture, after `label` if given.
     `scene` (default `scenes.scene_for(episode.env, env_kwargs)`) draws the picture.
     """
-    import matplotlib.pyplot as plt
-
     from .scenes import scene_for
 
     if not episode.env:
         raise ValueError("episode has no env: label it (Scene.label) or read it with record.rollouts_from_recording")
     scene = scene or scene_for(episode.env, env_kwargs)
-    if axes is None:
-        if scene.side_by_side:
-            axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [1, 1.6]})[1]
-        else:
-            axes = plt.subplots(2, 1, figsize=(13, 4.6), gridspec_kw={"height_ratios": [1, 1.4]})[1]
+    axes = axes if axes is not None else _episode_rows(scene, 1)[1][0]
     picture, rewards = axes
     scene.draw(picture, episode)
     title = title or (f"greedy episode after {episode.stage} episodes: return {episode.raw_return:.1f} "
@@ -114,6 +108,19 @@ def plot_episode(episode, axes=None, title: str = "", label: str = "", env_kwarg
     picture.set_title(f"{label}: {title}" if label else title, fontsize=10)
     plot_reward_series(rewards, episode)
     return axes
+
+
+def _episode_rows(scene, n: int):
+    """A figure for `n` episodes of `scene`'s env, one under the other: (figure, [(picture axis,
+    rewards axis)] × n), the picture left of the rewards, or above them (`Scene.side_by_side`)."""
+    import matplotlib.pyplot as plt
+
+    if scene.side_by_side:
+        fig, grid = plt.subplots(n, 2, figsize=(12, 4 * n), gridspec_kw={"width_ratios": [1, 1.6]}, squeeze=False)
+        return fig, [tuple(row) for row in grid]
+    fig, grid = plt.subplots(2 * n, 1, figsize=(13, 4.6 * n), gridspec_kw={"height_ratios": [1, 1.4] * n},
+                             squeeze=False)
+    return fig, [(grid[2 * k, 0], grid[2 * k + 1, 0]) for k in range(n)]
 
 
 def plot_reward_series(ax, episode):
@@ -135,9 +142,8 @@ def replay(recording, picks, run=None, env_kwargs: dict | None = None) -> list:
     other with `plot_episode`. `picks`: an agent's name (its first and last recorded stage), or
     [(label, agent, stage index), ...] (index 0 the first stage, -1 the last). Returns the episodes.
     """
-    import matplotlib.pyplot as plt
 
-    from .record import rollouts_from_recording
+    from .record import read_recording, rollouts_from_recording
     from .records import provenance
     from .scenes import scene_for
 
@@ -145,20 +151,15 @@ def replay(recording, picks, run=None, env_kwargs: dict | None = None) -> list:
         print(provenance(run))
     if isinstance(picks, str):
         picks = [("", picks, 0), ("", picks, -1)]
+    entities = read_recording(recording)  # the file once, for every agent picked
     read: dict[str, list] = {}
     chosen = []
     for label, agent, k in picks:
         if agent not in read:
-            read[agent] = rollouts_from_recording(recording, agent, frames=True)
+            read[agent] = rollouts_from_recording(recording, agent, frames=True, entities=entities)
         chosen.append((label, read[agent][k]))
     scene = scene_for(chosen[0][1].env, env_kwargs)
-    n = len(chosen)
-    if scene.side_by_side:
-        fig, grid = plt.subplots(n, 2, figsize=(12, 4 * n), gridspec_kw={"width_ratios": [1, 1.6]}, squeeze=False)
-        rows = list(grid)
-    else:
-        fig, grid = plt.subplots(2 * n, 1, figsize=(13, 4.6 * n), gridspec_kw={"height_ratios": [1, 1.4] * n})
-        rows = [grid[2 * k: 2 * k + 2] for k in range(n)]
+    fig, rows = _episode_rows(scene, len(chosen))
     for (label, episode), row in zip(chosen, rows):
         plot_episode(episode, axes=row, label=label, scene=scene)
     fig.tight_layout()

@@ -449,7 +449,8 @@ def read_recording(path: str | os.PathLike) -> dict[str, list]:
     return out
 
 
-def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = False) -> list[Episode]:
+def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = False,
+                            entities: dict | None = None) -> list[Episode]:
     """The episodes of `agent` in a recording, read back: one `rollouts.Episode` per training stage
     (`stage`), in order, with `env` (the scene's), `agent`, `raw_rewards` [T], `msr_rewards` [T]
     and `saltation` [T] bool as logged, `actions` [T] (None in recordings made before actions were
@@ -458,8 +459,9 @@ def rollouts_from_recording(path: str | os.PathLike, agent: str, frames: bool = 
     LunarLander: the observation's (x, y), with `states` [T + 1, 8] (`LunarScene.STATE`)).
     LunarLander with `frames=True`: `frames` {state index: uint8 image} (decoded JPEGs).
     What a recording does not keep is None (`obs`, `success`, `terminated`, `truncated`, `eta`).
+    `entities`: the file as `read_recording(path)` gave it, to read several agents with one pass.
     """
-    entities = read_recording(path)
+    entities = read_recording(path) if entities is None else entities
     base = f"/rollouts/{agent}"
     if f"{base}/reward/raw" not in entities:
         raise ValueError(f"{path} has no rollouts of agent {agent!r}; it has "
