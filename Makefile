@@ -50,7 +50,7 @@ exercises: $(STAMP)
 # writes the SHA-256 of what it made into data/MANIFEST.sha256 (doctor and the notebooks check the files
 # against it; `cd data && sha256sum -c MANIFEST.sha256` too).
 data: data/recordings/maze_dqn_msr.rrd data/recordings/uav_dqn_msr.rrd data/recordings/lunar_dqn_msr.rrd \
-	data/maze_eta_sweep/records.csv uav-calibration uav-study lunar-study
+	data/maze_eta_sweep/records.csv uav-calibration uav-study data/uav_study/epsilon_bound.csv lunar-study
 
 MANIFEST := $(PY) -m msr_tutorial.manifest
 
@@ -83,6 +83,12 @@ data/uav_calibration/long_%/records.csv.gz: | $(STAMP)
 uav-study: | $(STAMP)
 	$(PY) -m msr_tutorial study uav --schedule short --out data/uav_study --no-progress
 	$(PY) -m msr_tutorial study uav --schedule long --out data/uav_study --no-progress
+	$(MANIFEST) data/uav_study
+
+# Notebook 04a's ε bound: the short and long schedules' final plain-DQN and Dueling DQN agents (seeds 0-9) at
+# fixed ε = 0-0.3 on 100 fresh episodes each (several minutes on 2 cores: the notebook reads this file instead).
+data/uav_study/epsilon_bound.csv: | $(STAMP)
+	$(PY) -m msr_tutorial epsilon-bound --study data/uav_study
 	$(MANIFEST) data/uav_study
 
 # LunarLander (§3.3, Fig. 8-9), at the paper's length: 5000 episodes; part dqn = no MSR, η = 5 and η = 1 on

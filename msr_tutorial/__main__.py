@@ -160,6 +160,15 @@ def build_parser() -> argparse.ArgumentParser:
                          "OUT/<part>/greedy_eval.csv.gz (default: 100; 0: none)")
     st.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    eb = sub.add_parser("epsilon-bound", help="the UAV study's final agents at fixed ε (notebook 04a's ε bound)",
+                        description="Run the final plain-DQN and Dueling DQN agents of a UAV study (both ε "
+                                    "schedules) ε-greedy at fixed ε on the same fresh episodes; writes "
+                                    "STUDY/epsilon_bound.csv and, beside it, epsilon_bound.json (the command and "
+                                    "the kernels it ran with).")
+    eb.add_argument("--study", default="data/uav_study", help="the study's folder (default: data/uav_study)")
+    eb.add_argument("--seeds", type=parse_seeds, default=tuple(range(10)), help="seeds (default: 0-9)")
+    eb.add_argument("--episodes", type=int, default=100, help="episodes per agent and ε (default: 100)")
+
     v = sub.add_parser("replay", help="open a recording in the rerun viewer")
     v.add_argument("file", metavar="FILE.rrd", help="a recording (.rrd)")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead of the desktop one")
@@ -328,6 +337,7 @@ INTERRUPTED = {
     "record": "no recording was written; run the same command again",
     "replay": "the viewer was closed",
     "doctor": "run it again to see every check",
+    "epsilon-bound": "nothing was written; run the same command again",
     "accept": "run it again: a folder's config.json is either as it was or has its digests",
 }
 """What an interrupted command tells its user, per command."""
@@ -335,6 +345,23 @@ INTERRUPTED = {
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so that every cleanup (temporary files, partial recordings) runs."""
+
+
+def _epsilon_bound(args: dict, argv) -> int:
+    from .analysis import epsilon_bound, write_epsilon_bound
+    from .kernels import in_force
+    from .records import atomic_write_bytes
+
+    study = Path(args["study"])
+    if not study.is_dir():
+        raise FileNotFoundError(f"--study: no folder {study} (a UAV study's --out, e.g. data/uav_study)")
+    table = epsilon_bound(study, seeds=args["seeds"], episodes=args["episodes"])
+    write_epsilon_bound(study / "epsilon_bound.csv", table)
+    about = {"command": "python -m msr_tutorial " + shlex.join(argv), "kernels": in_force()}
+    atomic_write_bytes(study / "epsilon_bound.json", (json.dumps(about, indent=1) + "\n").encode())
+    print(f"{study / 'epsilon_bound.csv'}: {len(table)} rows ({table['agent'].nunique()} agents x "
+          f"{table['epsilon'].nunique()} ε x 2 schedules)")
+    return 0
 
 
 def _on_sigterm(signum, frame):
@@ -372,6 +399,8 @@ def _run(parser, command: str, args: dict, argv) -> int:
                 sha = accept_run(folder)
                 print(f"{folder}: accepted " + ", ".join(f"{n} (sha256 {d[:12]}...)" for n, d in sha.items()))
             return 0
+        if command == "epsilon-bound":
+            return _epsilon_bound(args, argv)
         if command == "study":
             if args["out"] is not None and not args["out"].strip():
                 raise ValueError("--out must name a folder, got an empty path (leave it out for the default)")

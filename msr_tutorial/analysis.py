@@ -53,7 +53,8 @@ from .records import labels
 __all__ = ["METRICS", "LUNAR_METRICS", "EPISODE_METRICS", "STEP_METRICS", "censor_value", "confirmatory",
            "timeout_rate_by_group", "read_part", "per_seed", "lunar_per_seed", "moving_mean", "settings", "paired",
            "PAPER_TABLE1", "SHORT_NAMES", "FORMATS", "table1", "paired_table", "against_base",
-           "success_at_epsilon", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "eta_sweep", "PAPER_SPEEDUPS",
+           "success_at_epsilon", "EPSILONS", "EPSILON_BOUND_COLUMNS", "epsilon_bound", "write_epsilon_bound",
+           "read_epsilon_bound", "episode_at_epsilon", "sgd_lr_choice", "mechanism", "eta_sweep", "PAPER_SPEEDUPS",
            "PAPER_REWARD_GAINS", "single_run_chance", "seeds_needed"]
 
 METRICS = {"E_c": "training E_c (episodes)", "E_c_steps": "training E_c (global steps)",
@@ -364,6 +365,55 @@ def success_at_epsilon(paths, epsilons, episodes: int = 100) -> pd.DataFrame:
         rate = table.groupby(["agent", "seed", "msr"], sort=False)["success"].mean().rename("success_rate")
         out.append(rate.reset_index().assign(epsilon=eps))
     return pd.concat(out, ignore_index=True)[["agent", "seed", "msr", "epsilon", "success_rate"]]
+
+
+EPSILONS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)
+"""The fixed ε at which notebook 04a runs the study's final agents (`epsilon_bound`)."""
+EPSILON_BOUND_COLUMNS = {"schedule": str, "algo": str, "agent": str, "seed": int, "msr": bool,
+                         "epsilon": float, "episodes": int, "success_rate": float}
+"""`epsilon_bound`'s table: one row per final agent and ε."""
+
+
+def epsilon_bound(study: str | os.PathLike, schedules=("short", "long"), algos=("dqn", "dueling"),
+                  seeds=range(10), epsilons=EPSILONS, episodes: int = 100) -> pd.DataFrame:
+    """`success_at_epsilon` for the baseline (no MSR) final agents of a UAV study: for each
+    schedule and algorithm, the models `STUDY/<schedule>/<algo>/models/<algo>_s<seed>.pt` at every
+    ε in `epsilons` on the same `episodes` final-evaluation episodes (`EPSILON_BOUND_COLUMNS`).
+    The full version (10 seeds, 6 ε, 100 episodes) is `data/uav_study/epsilon_bound.csv`, made by
+    `python -m msr_tutorial epsilon-bound` (notebook 04a reads it; it can rerun a part live)."""
+    study = Path(study)
+    episodes = checks.count(episodes, "episodes")
+    seeds = [checks.seed(s, "seeds") for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must name at least one seed, e.g. range(10)")
+    out = []
+    for schedule in schedules:
+        for algo in algos:
+            if algo not in ALGO_NAMES:
+                raise ValueError(f"algos: {algo!r} is not one of {sorted(ALGO_NAMES)}")
+            models = [study / schedule / algo / "models" / f"{algo}_s{s}.pt" for s in seeds]
+            for path in models:
+                if not path.is_file():
+                    raise FileNotFoundError(f"no model {path}: the study's final agents (study uav --schedule "
+                                            f"{schedule} --out {study}) are saved there")
+            table = success_at_epsilon(models, epsilons, episodes)
+            out.append(table.assign(schedule=schedule, algo=algo, episodes=episodes))
+    return pd.concat(out, ignore_index=True)[list(EPSILON_BOUND_COLUMNS)]
+
+
+def write_epsilon_bound(path: str | os.PathLike, table: pd.DataFrame) -> None:
+    """Write `epsilon_bound`'s table (atomically, as every table: `records.write_table`)."""
+    from .records import write_table
+
+    write_table(path, table, EPSILON_BOUND_COLUMNS)
+
+
+def read_epsilon_bound(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a table `write_epsilon_bound` wrote (in data/: checked against the manifest first)."""
+    from .manifest import check
+    from .records import read_table
+
+    return read_table(check(Path(path)), EPSILON_BOUND_COLUMNS, "ε-bound table")
 
 
 def episode_at_epsilon(records: pd.DataFrame, epsilon: float) -> pd.Series:

@@ -125,6 +125,47 @@ def test_success_at_epsilon_at_zero_is_the_greedy_evaluation():
     assert (table[table["epsilon"] == 1]["success_rate"] < greedy.to_numpy()).all()  # random flying rarely arrives
 
 
+def test_epsilon_bound_runs_each_schedules_baseline_agents(tmp_path):
+    """The table notebook 04a reads (or recomputes live): one row per agent and ε, per schedule."""
+    import shutil
+    from pathlib import Path
+
+    from msr_tutorial.analysis import EPSILON_BOUND_COLUMNS, epsilon_bound, read_epsilon_bound, write_epsilon_bound
+
+    model = Path(__file__).parent / "data" / "uav_models" / "dqn_s0.pt"
+    for schedule in ("short", "long"):
+        (tmp_path / schedule / "dqn" / "models").mkdir(parents=True)
+        shutil.copy(model, tmp_path / schedule / "dqn" / "models" / "dqn_s0.pt")
+    table = epsilon_bound(tmp_path, algos=("dqn",), seeds=(0,), epsilons=(0.0, 1.0), episodes=10)
+    assert list(table.columns) == list(EPSILON_BOUND_COLUMNS) and len(table) == 4
+    assert list(table["schedule"]) == ["short", "short", "long", "long"] and (table["episodes"] == 10).all()
+    assert table["success_rate"].iloc[0] == success_at_epsilon([model], [0.0], 10)["success_rate"].iloc[0]
+    write_epsilon_bound(tmp_path / "eb.csv", table)
+    pd.testing.assert_frame_equal(read_epsilon_bound(tmp_path / "eb.csv"), table)
+    with pytest.raises(FileNotFoundError, match="no model .*dueling_s0.pt"):
+        epsilon_bound(tmp_path, algos=("dueling",), seeds=(0,), episodes=1)
+    with pytest.raises(ValueError, match="seeds must name at least one seed"):
+        epsilon_bound(tmp_path, seeds=(), episodes=1)
+
+
+def test_the_committed_epsilon_bound_is_what_recomputing_it_gives():
+    """data/uav_study/epsilon_bound.csv (what 04a shows) against a slice flown again here: the
+    same rates bit for bit where this machine computes with the kernels that made it."""
+    import json
+
+    from msr_tutorial import data_path, kernels
+    from msr_tutorial.analysis import epsilon_bound, read_epsilon_bound
+
+    saved = read_epsilon_bound(data_path("uav_study", "epsilon_bound.csv"))
+    assert len(saved) == 2 * 2 * 10 * 6 and (saved["episodes"] == 100).all() and not saved["msr"].any()
+    made_with = json.loads(data_path("uav_study", "epsilon_bound.json").read_text())["kernels"]
+    if not kernels.same_results(made_with, kernels.in_force()):
+        pytest.skip(f"made with other kernels ({kernels.describe(made_with)}): the digits can differ here")
+    again = epsilon_bound(data_path("uav_study"), ("long",), ("dueling",), seeds=(3,), epsilons=(0.0, 0.15))
+    mine = saved.query("schedule == 'long' and algo == 'dueling' and seed == 3 and epsilon in (0.0, 0.15)")
+    np.testing.assert_array_equal(again["success_rate"], mine["success_rate"])
+
+
 def test_paired_names_the_settings_per_algorithm():
     base = np.arange(10.0)
     table = pd.concat([per_seed_table(base, base + 1),

@@ -27,6 +27,8 @@ from msr_tutorial.records import (
 ROOT = Path(__file__).resolve().parent.parent
 TABLES = sorted(ROOT.glob("data/**/*.csv*")) + sorted(ROOT.glob("tests/data/*.csv.gz"))
 DTYPES = {str: "str", int: "int64", float: "float64", bool: "bool"}
+CELL_TIMES_COLUMNS = {"notebook": str, "kind": str, "cell_id": str, "code_cells": int, "seconds": float,
+                      "what": str}  # bench/cell_times.py's COLUMNS (bench/ is not a package)
 
 
 def text_of(path: Path) -> str:
@@ -35,6 +37,12 @@ def text_of(path: Path) -> str:
 
 
 def schema(path: Path) -> dict:
+    from msr_tutorial.analysis import EPSILON_BOUND_COLUMNS
+
+    if path.name.startswith("epsilon_bound."):
+        return EPSILON_BOUND_COLUMNS
+    if path.name.startswith("cell_times."):
+        return CELL_TIMES_COLUMNS
     if path.name.startswith("evals."):
         return EVALS_COLUMNS
     return EVAL_COLUMNS if path.name.startswith("greedy_eval") or "eval_" in path.name else COLUMNS
