@@ -149,19 +149,19 @@ bench-study: $(STAMP)
 bench-live: $(STAMP)
 	$(PY) bench/live_cells.py
 
-# For a room without internet: every wheel of environment.txt (with their dependencies; setuptools, which
-# the editable install builds with, is pinned there too) for this platform and CPython 3.11, in wheelhouse/
-# (about 0.7 GB: a USB stick). Then, offline: `make lab WHEELHOUSE=wheelhouse` (or `make test ...`).
-# torch must be the CPU build: pip takes it from where `pip install` does (here the local find-links of
-# pip's config); elsewhere give its index: make wheelhouse TORCH_INDEX=https://download.pytorch.org/whl/cpu
+# For a room without internet: every wheel that environment.txt needs (setuptools, which the editable install
+# builds with, is pinned there too) in wheelhouse/ (about 0.7 GB: a USB stick), for this machine or for the
+# laptops' platform and Python: make wheelhouse PLATFORM=windows-x86_64 PY_VERSION=3.12 (PLATFORM: linux-x86_64,
+# macos-arm64, windows-x86_64; course.py resolves for that platform with uv, then downloads). Then, offline:
+# `python3 course.py lab --wheelhouse wheelhouse`. On Linux torch must be the CPU build: pip takes it from where
+# `pip install` does (here the local find-links of pip's config); elsewhere give its index:
+# make wheelhouse TORCH_INDEX=https://download.pytorch.org/whl/cpu
+PLATFORM ?=
+PY_VERSION ?=
 TORCH_INDEX ?=
 wheelhouse:
-	$(PYTHON) -m pip download --quiet --dest wheelhouse --only-binary=:all: --python-version 3.11 \
-		$(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) -r environment.txt
-	@if ls wheelhouse | grep -qiE '^(nvidia_|triton-)'; then \
-		echo "wheelhouse/ holds CUDA wheels (nvidia-*, triton): torch is not the CPU build; delete wheelhouse/" \
-			"and rerun with TORCH_INDEX=https://download.pytorch.org/whl/cpu" >&2; exit 1; fi
-	@echo "wheelhouse/: $$(ls wheelhouse | wc -l) wheels, $$(du -sh wheelhouse | cut -f1)"
+	$(COURSE) wheelhouse $(if $(PLATFORM),--platform $(PLATFORM)) $(if $(PY_VERSION),--python $(PY_VERSION)) \
+		$(if $(TORCH_INDEX),--torch-index $(TORCH_INDEX))
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -36,12 +36,12 @@ from nbclient import NotebookClient
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from msr_tutorial.records import atomic_write_bytes, read_table, write_table  # noqa: E402
+from msr_tutorial.records import atomic_write_bytes, frame, read_table, write_table  # noqa: E402
 
 OUT = ROOT / "data" / "timing" / "cell_times.csv"
 COLUMNS = {"notebook": str, "kind": str, "cell_id": str, "code_cells": int, "seconds": float, "what": str}
 """One row per timed thing: kind "cell" (one code cell, `cell_id` its nbformat id), "notebook" (all
-its code cells, `code_cells` of them, in one run), or "action" (a wait the notebook starts that is
+its code cells, `code_cells` of them, in one run; `cell_id` "all"), or "action" (a wait the notebook starts that is
 not a cell: `cell_id` names it)."""
 KERNEL = "msr-tutorial"
 
@@ -77,7 +77,7 @@ def time_notebook(path: Path, over: float) -> list[dict]:
         if seconds > over:
             rows.append({"notebook": name, "kind": "cell", "cell_id": cell.id, "code_cells": 1,
                          "seconds": round(seconds, 1), "what": first_line(cell.source)})
-    rows.append({"notebook": name, "kind": "notebook", "cell_id": "", "code_cells": n, "seconds": round(total, 1),
+    rows.append({"notebook": name, "kind": "notebook", "cell_id": "all", "code_cells": n, "seconds": round(total, 1),
                  "what": f"all {n} code cells, top to bottom"})
     print(f"{name}: {n} code cells in {total:.1f} s (with the kernel's start {wall:.1f} s); "
           f"{len(rows) - 1} over {over:g} s", flush=True)
@@ -135,7 +135,7 @@ def machine() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--notebooks", default=None, help="comma-separated prefixes, e.g. 00,03 (default: all)")
-    parser.add_argument("--over", type=float, default=10.0, help="list the cells slower than this (s; default 10)")
+    parser.add_argument("--over", type=float, default=5.0, help="list the cells slower than this (s; default 5)")
     parser.add_argument("--no-actions", action="store_true",
                         help="leave out the actions (the playground press, the ε bound, the exercises' runs)")
     args = parser.parse_args()
@@ -150,16 +150,9 @@ def main() -> None:
     run = {"command": "python bench/cell_times.py" + "".join(" " + shlex.quote(a) for a in sys.argv[1:]),
            "started": datetime.now(UTC).isoformat(timespec="seconds"), **machine(),
            "load_average_before": [round(x, 2) for x in os.getloadavg()]}
-    rows = []
-    for path in paths:
-        rows += time_notebook(path, args.over)
-    if not args.no_actions:
-        rows += time_actions()
-    run["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
-    run["timed"] = sorted({r["notebook"] + (f" ({r['cell_id']})" if r["kind"] == "action" else "") for r in rows})
-
-    # the rows of what this run did not time stay, with the runs that timed them
-    kept, runs = pd.DataFrame(columns=list(COLUMNS)), []
+    # what this run will not time stays, with the runs that timed it (read first: a damaged table
+    # stops the run before it starts, not after it)
+    kept, runs = frame([], COLUMNS), []
     if OUT.is_file():
         kept = read_table(OUT, COLUMNS, "cell-time table")
         kept = kept[~kept["notebook"].isin({p.stem for p in paths})]
@@ -169,8 +162,15 @@ def main() -> None:
         old = json.loads(about.read_text())["runs"] if about.is_file() else []
         left = {n + (f" ({c})" if k == "action" else "") for n, c, k in zip(kept["notebook"], kept["cell_id"],
                                                                            kept["kind"])}
-        runs = [r for r in old if set(r["timed"]) & left]
-    table = pd.concat([kept, pd.DataFrame(rows)], ignore_index=True).sort_values(
+        runs = [{**r, "timed": sorted(set(r["timed"]) & left)} for r in old if set(r["timed"]) & left]
+    rows = []
+    for path in paths:
+        rows += time_notebook(path, args.over)
+    if not args.no_actions:
+        rows += time_actions()
+    run["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    run["timed"] = sorted({r["notebook"] + (f" ({r['cell_id']})" if r["kind"] == "action" else "") for r in rows})
+    table = pd.concat([kept, frame(rows, COLUMNS)], ignore_index=True).sort_values(
         ["notebook", "kind"], kind="stable").reset_index(drop=True)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     write_table(OUT, table, COLUMNS)

@@ -40,14 +40,15 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Check", "checks", "report", "check_python", "check_packages", "check_kernel", "check_data",
-           "check_viewer_assets", "check_widgets", "check_reproducibility", "DATA_FILES"]
+__all__ = ["Check", "checks", "report", "check_python", "check_platform", "check_packages", "check_kernel",
+           "check_data", "check_viewer_assets", "check_widgets", "check_reproducibility", "DATA_FILES"]
 
 ROOT = Path(__file__).resolve().parent.parent
 """The repository: environment.txt, data/, notebooks/."""
 
-PYTHON = (3, 11)
-"""The Python that environment.txt is pinned for (README: "Needs only Python 3.11")."""
+PYTHONS = ((3, 11), (3, 13))
+"""The Pythons environment.txt is checked for, lowest and highest (course.py's `PYTHONS`: a test
+ties them; data/ and the notebooks were made with 3.11)."""
 
 KERNEL = "msr-tutorial"
 """The Jupyter kernel the notebooks name (`make` registers it)."""
@@ -65,7 +66,7 @@ DATA_FILES = {
                         for f in ("config.json", "records.csv.gz")],
     "uav_study": [f"{p}/{f}" for p in _UAV_PARTS
                   for f in ("config.json", "records.csv.gz", "evals.csv.gz", "greedy_eval.csv.gz")]
-                 + _UAV_MODELS + ["short/dqn/models/dqn_msr2_s0.pt"],
+                 + _UAV_MODELS + ["short/dqn/models/dqn_msr2_s0.pt", "epsilon_bound.csv", "epsilon_bound.json"],
     "lunar_study": [f"{p}/{f}" for p in ("dqn", "eta_sweep") for f in ("config.json", "records.csv.gz",
                                                                         "evals.csv.gz", "greedy_eval.csv.gz")]
                    + ["dqn/models/dqn_s3.pt"],
@@ -110,13 +111,30 @@ def _shown(path) -> str:
 
 
 def check_python() -> Check:
-    """Python is `PYTHON` (any patch release)."""
+    """Python is one of `PYTHONS` (any patch release)."""
     version = ".".join(map(str, sys.version_info[:3]))
-    wanted = ".".join(map(str, PYTHON))
-    if tuple(sys.version_info[:2]) == PYTHON:
+    low, high = (".".join(map(str, v)) for v in PYTHONS)
+    if PYTHONS[0] <= tuple(sys.version_info[:2]) <= PYTHONS[1]:
         return Check("python", True, f"{version} ({_shown(sys.executable)})")
-    return Check("python", False, f"{version} ({sys.executable}), the pinned environment is Python {wanted}",
-                 f"make the venv with Python {wanted}: delete .venv, then python{wanted} course.py venv")
+    return Check("python", False, f"{version} ({sys.executable}), the course supports Python {low} to {high}",
+                 f"make the venv with one of them: delete .venv, then python{low} course.py venv")
+
+
+def check_platform(system: str | None = None, machine: str | None = None) -> Check:
+    """This machine is a platform environment.txt installs on (course.py's `PLATFORMS`, each
+    checked by tests/test_platforms.py); where it is not, the package that has no wheel, and why."""
+    import importlib.util
+    import platform
+
+    spec = importlib.util.spec_from_file_location("_course", ROOT / "course.py")
+    course = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(course)
+    system, machine = system or platform.system(), machine or platform.machine()
+    try:
+        key = course.this_platform(system, machine)
+    except course.CourseError as e:
+        return Check("platform", False, str(e), "use a supported laptop, or read the committed notebooks")
+    return Check("platform", True, f"{course.PLATFORMS[key]['name']} ({system} {machine})")
 
 
 def _pins(path: Path) -> list[tuple[str, str, list[str]]]:
@@ -483,7 +501,8 @@ def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: i
 def checks(root: Path = ROOT, kernel: str = KERNEL) -> list[Check]:
     """Every check, in order; none raises (a check that cannot run is a failed check)."""
     out = []
-    for name, run in (("python", check_python), ("packages", lambda: check_packages(root)),
+    for name, run in (("python", check_python), ("platform", check_platform),
+                      ("packages", lambda: check_packages(root)),
                       (f"kernel {kernel}", lambda: check_kernel(kernel)), ("data", lambda: check_data(root)),
                       ("rerun viewer assets", check_viewer_assets), ("widgets front end", check_widgets),
                       ("reproducibility", lambda: check_reproducibility(root))):

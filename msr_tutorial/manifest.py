@@ -185,6 +185,8 @@ def remake(rel: str) -> str:
     """The command that remakes the file (or folder) `rel` of data/: its make target, after
     removing what keeps make from rerunning it (a finished part, the target file)."""
     parts = rel.split("/")
+    if parts[0] == "timing":
+        return "python bench/cell_times.py (on a quiet machine)"
     if rel.startswith("uav_study/epsilon_bound."):
         return "rm -f data/uav_study/epsilon_bound.csv && make data/uav_study/epsilon_bound.csv"
     if parts[0] in ("uav_study", "lunar_study"):

@@ -495,6 +495,24 @@ export default {
   async render({ model, el }) {
     const rerun = (await import(RERUN_WIDGET)).default;
     const onCustom = [];  // this view's message handlers, so the file goes to this view only
+    // Left alone, the viewer opens a file at its end, playing. Ask for frame 0 (the first greedy
+    // episode's first step), paused, when the recording opens; again, for up to 3 s after it, when
+    // the viewer reports another time or plays (the timeline may not exist yet at the opening).
+    let opened = null, asked = 0;
+    const toStart = () => {
+      asked += 1;
+      const msg = { type: "time_ctrl", timeline: "frame", sequence: "0", play: false };
+      for (const handler of onCustom) handler(msg, []);
+    };
+    const watch = (text) => {
+      let event;
+      try { event = JSON.parse(text); } catch (e) { return; }
+      if (event.type === "recording_open" && opened === null) { opened = Date.now(); toStart(); return; }
+      if (opened === null || asked >= 5 || Date.now() - opened > 3000) return;
+      const off = event.type === "play" || (event.type === "time_update" && Number(event.time) !== 0) ||
+        (event.type === "timeline_change" && (event.timeline !== "frame" || Number(event.time) !== 0));
+      if (off) toStart();
+    };
     const view = new Proxy(model, {
       get(target, name) {
         if (name === "on") return (event, handler, ...rest) => {
@@ -506,6 +524,8 @@ export default {
             const rrd = target.get("_rrd");
             const bytes = new Uint8Array(rrd.buffer, rrd.byteOffset, rrd.byteLength).slice();
             for (const handler of onCustom) handler({ type: "rrd" }, [{ buffer: bytes.buffer }]);
+          } else if (typeof msg === "string" && msg.startsWith("{")) {
+            watch(msg);  // the viewer's events (JSON), on their way to the kernel
           }
           return target.send(msg, ...rest);
         };
@@ -518,8 +538,9 @@ export default {
 };
 """
 """The front end of `show`'s viewer: rerun_notebook's own widget (imported from its asset server),
-with one change: when a view of it says "ready", the file's bytes (`_rrd`, part of the widget's
-first state) go straight to that view, instead of a message from the kernel."""
+with two changes: when a view of it says "ready", the file's bytes (`_rrd`, part of the widget's
+first state) go straight to that view, instead of a message from the kernel; and when the
+recording opens, the view moves to frame 0, paused (rerun_notebook's own `time_ctrl` message)."""
 
 
 @functools.cache

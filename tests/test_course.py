@@ -24,10 +24,10 @@ def test_the_supported_pythons_pass_and_doctor_agrees():
 
     course.check_python(course.PYTHONS[0])
     course.check_python(course.PYTHONS[1])
-    assert course.PYTHONS == (doctor.PYTHON, doctor.PYTHON) and course.supported() == "Python 3.11"
+    assert course.PYTHONS == doctor.PYTHONS and course.supported() == "Python 3.11 to 3.13"
 
 
-@pytest.mark.parametrize("version", [(3, 10), (3, 14), (2, 7)])
+@pytest.mark.parametrize("version", [(3, 10), (3, 14), (2, 7)])  # the range's neighbours
 def test_another_python_is_refused_naming_the_range(version):
     message = rf"Python {version[0]}\.{version[1]} is not supported: the course needs Python 3\.11 .*py -3\.11"
     with pytest.raises(course.CourseError, match=message):

@@ -26,7 +26,7 @@ def test_every_check_passes_here(monkeypatch):
     assert all(line.startswith("ok   ") for line in lines[:-1]), out.getvalue()
     assert lines[-1] == f"all {len(lines) - 1} checks passed: this machine is ready for the notebooks"
     names = [line[5:].split(":")[0].split(" (")[0] for line in lines[:-1]]
-    assert names == ["python", "packages", "kernel msr-tutorial", *[f"data/{f}" for f in doctor.DATA_FILES],
+    assert names == ["python", "platform", "packages", "kernel msr-tutorial", *[f"data/{f}" for f in doctor.DATA_FILES],
                      "rerun viewer assets", "widgets front end", "reproducibility"]
 
 
@@ -36,14 +36,14 @@ def test_the_command_line():
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "doctor"], capture_output=True, text=True,
                           timeout=120, env=env, cwd=ROOT)
     assert proc.returncode == 0 and proc.stderr == "", proc.stdout + proc.stderr
-    assert len(proc.stdout.splitlines()) == 3 + len(doctor.DATA_FILES) + 3 + 1
+    assert len(proc.stdout.splitlines()) == 4 + len(doctor.DATA_FILES) + 3 + 1
     # A failing check: exit status 1, its line, no traceback; also as a plain script (no package import first).
     proc = subprocess.run([sys.executable, str(ROOT / "msr_tutorial" / "doctor.py")], capture_output=True, text=True,
                           timeout=120, env={**env, "RERUN_NOTEBOOK_ASSET": URL}, cwd=ROOT)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert f"FAIL rerun viewer assets: RERUN_NOTEBOOK_ASSET={URL}" in proc.stdout
     # versions, packages, kernel; the data/ folders; assets, widgets, reproducibility
-    total = 3 + len(doctor.DATA_FILES) + 3
+    total = 4 + len(doctor.DATA_FILES) + 3
     assert proc.stdout.splitlines()[-1] == f"1 of {total} checks failed: rerun viewer assets"
 
 
@@ -55,9 +55,20 @@ def test_report_exits_1_when_a_check_fails():
 
 
 def test_another_python_fails(monkeypatch):
-    monkeypatch.setattr(doctor, "PYTHON", (3, 99))
+    monkeypatch.setattr(doctor, "PYTHONS", ((3, 98), (3, 99)))
     check = doctor.check_python()
-    assert not check.ok and "the pinned environment is Python 3.99" in check.line()
+    assert not check.ok and "the course supports Python 3.98 to 3.99" in check.line()
+
+
+@pytest.mark.parametrize("system, machine, ok, words", [
+    ("Linux", "x86_64", True, "Linux x86-64"), ("Windows", "AMD64", True, "Windows x86-64"),
+    ("Darwin", "arm64", True, "macOS arm64"),
+    ("Linux", "aarch64", False, "Linux aarch64 (ARM) is not supported: box2d"),
+    ("Darwin", "x86_64", False, "Intel macOS is not supported: torch 2.13.0 has no wheel"),
+    ("FreeBSD", "amd64", False, "FreeBSD amd64 is not a platform the course is checked on")])
+def test_doctor_names_the_platform_or_why_it_is_unsupported(system, machine, ok, words):
+    check = doctor.check_platform(system, machine)
+    assert check.ok is ok and words in check.line(), check.line()
 
 
 def test_a_wrong_or_missing_package_fails(tmp_path):

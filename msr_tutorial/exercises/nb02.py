@@ -113,7 +113,7 @@ def sweep_16(seeds, episodes):
 @exercise("02.3", "η = 16", minutes=20, level=3, question="""
 Add η = 16 to the sweep. Write `sweep_16(seeds, episodes)`: DQN without MSR and with η = 8 and
 η = 16, trained in one batch, returning the record table. Then run it for 10 seeds and 600
-episodes (about a minute) and compare the curves with `plot_curves`. Where should η = 16's
+episodes (about 30 s) and compare the curves with `plot_curves`. Where should η = 16's
 curve lie if MSR acted only through the goal and crash rewards?
 """)
 def check_02_3(sweep_16):

@@ -135,5 +135,5 @@ def check_04a_3(train_five_beams):
     if not np.allclose(table["raw_return"], ref["raw_return"]):
         raise Wrong("the returns differ from plain DQN with 5 beams. Hint: Config.for_env('uav', algo='dqn', "
                     "seeds=seeds, episodes=episodes, env_kwargs={'n_beams': 5}) and train(config)")
-    return ("it trains the 5-beam task. Now train 3 seeds for 1500 episodes (a few minutes) and rerun the "
+    return ("it trains the 5-beam task. Now train 3 seeds for 1500 episodes (about a minute) and rerun the "
             "ε-bound cells on its agents (save them with train(config, model_dir=...))")

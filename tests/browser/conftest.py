@@ -23,7 +23,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = Path(__file__).parent / "screenshots"
-CHROMIUM = "/usr/bin/chromium"
+CHROMIUM = os.environ.get("MSR_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+"""The browser: MSR_CHROMIUM (a Chromium or Chrome elsewhere, e.g. on macOS or Windows), else chromium on
+PATH, else Debian's."""
 CHROMIUM_ARGS = ["--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "[::1]"}
 NOT_NEEDED = {
@@ -37,7 +39,8 @@ not failed on. Any other is a failure."""
 if not Path(CHROMIUM).exists():  # .ci/run installs it; elsewhere: apt-get install chromium
     if os.environ.get("CI"):
         raise RuntimeError(f"no Chromium at {CHROMIUM}: .ci/run should have installed it (apt-get install chromium)")
-    pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium", allow_module_level=True)
+    pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium (or MSR_CHROMIUM=the browser's path)",
+                allow_module_level=True)
 from playwright import sync_api  # noqa: E402  (environment.txt pins it)
 
 

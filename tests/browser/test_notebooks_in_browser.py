@@ -333,7 +333,7 @@ def test_00_doctor_viewer_and_an_exercise(page, lab):
     wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
     from msr_tutorial import doctor as checklist
 
-    total = 3 + len(checklist.DATA_FILES) + 3  # versions, packages, kernel; data/ folders; assets, widgets, repro
+    total = 4 + len(checklist.DATA_FILES) + 3  # python, platform, packages, kernel; data/; assets, widgets, repro
     assert f"all {total} checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"), timeout=60_000)
 
