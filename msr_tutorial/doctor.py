@@ -425,7 +425,17 @@ def check_viewer_assets(package_dir: Path | None = None) -> Check:
                      "unset it (msr_tutorial then serves the assets from this machine) or set it to serve-local")
     size = (static / "re_viewer_bg.wasm").stat().st_size / 2**20
     return Check(what, True, f"widget.js and re_viewer_bg.wasm ({size:.0f} MB) installed, served from this machine "
-                             f"(RERUN_NOTEBOOK_ASSET={mode or 'serve-local, set by msr_tutorial'}): no internet needed")
+                             f"(RERUN_NOTEBOOK_ASSET={mode or 'serve-local, set by msr_tutorial'}): no internet needed "
+                             f"({OUTSIDE_REQUESTS})")
+
+
+OUTSIDE_REQUESTS = ("rerun's pages ask for outside addresses the course does not need: the inline viewer "
+                    "api.github.com for rerun's latest release (an update hint), replay --web's page tel.rerun.io "
+                    "(rerun's usage analytics; `rerun analytics disable` turns off the native viewer's); blocked "
+                    "or offline, the viewers work the same")
+"""What rerun 0.41's viewers request from other machines, which neither option of rerun_notebook nor of
+`rerun --serve-web` turns off (README, 'Offline setup'); the browser test blocks them and checks the
+viewer works."""
 
 
 WIDGET_EXTENSIONS = ("@jupyter-widgets/jupyterlab-manager", "anywidget")

@@ -495,23 +495,30 @@ export default {
   async render({ model, el }) {
     const rerun = (await import(RERUN_WIDGET)).default;
     const onCustom = [];  // this view's message handlers, so the file goes to this view only
-    // Left alone, the viewer opens a file at its end, playing. Ask for frame 0 (the first greedy
-    // episode's first step), paused, when the recording opens; again, for up to 3 s after it, when
-    // the viewer reports another time or plays (the timeline may not exist yet at the opening).
-    let opened = null, asked = 0;
+    // Left alone, the viewer opens a file at its end, following it. Ask for the first frame of the
+    // shown agent's first greedy episode, paused, when the recording opens, and again every 2 s until
+    // the viewer reports it (a pause, or that time): while the file is still loading, the timeline may not
+    // exist yet and the request fails (rerun logs a warning); a big file takes seconds (at most 30
+    // tries). A pause by the student counts as done too.
+    let opened = false, done = false, asked = 0, timer = null;
+    const start = model.get("_start_frame");  // the shown agent's first greedy episode (`start_frame`)
     const toStart = () => {
       asked += 1;
-      const msg = { type: "time_ctrl", timeline: "frame", sequence: "0", play: false };
+      const msg = { type: "time_ctrl", timeline: "frame", sequence: String(start), play: false };
       for (const handler of onCustom) handler(msg, []);
     };
     const watch = (text) => {
       let event;
       try { event = JSON.parse(text); } catch (e) { return; }
-      if (event.type === "recording_open" && opened === null) { opened = Date.now(); toStart(); return; }
-      if (opened === null || asked >= 5 || Date.now() - opened > 3000) return;
-      const off = event.type === "play" || (event.type === "time_update" && Number(event.time) !== 0) ||
-        (event.type === "timeline_change" && (event.timeline !== "frame" || Number(event.time) !== 0));
-      if (off) toStart();
+      if (event.type === "recording_open" && !opened) {
+        opened = true;
+        toStart();
+        timer = setInterval(() => (done || asked >= 30 ? clearInterval(timer) : toStart()), 2000);
+      } else if (opened && !done && (event.type === "pause" ||
+                 (event.type === "time_update" && Number(event.time) === start))) {
+        done = true;
+        clearInterval(timer);
+      }
     };
     const view = new Proxy(model, {
       get(target, name) {
@@ -540,7 +547,25 @@ export default {
 """The front end of `show`'s viewer: rerun_notebook's own widget (imported from its asset server),
 with two changes: when a view of it says "ready", the file's bytes (`_rrd`, part of the widget's
 first state) go straight to that view, instead of a message from the kernel; and when the
-recording opens, the view moves to frame 0, paused (rerun_notebook's own `time_ctrl` message)."""
+recording opens, the view moves to `_start_frame` (`start_frame`: the first step of the shown
+agent's first greedy episode), paused (rerun_notebook's own `time_ctrl` message)."""
+
+
+def start_frame(path: str | os.PathLike) -> int:
+    """The first `frame` of the agent the recording's blueprint shows (the origin of its Q(s, ·)
+    view, `make_blueprint`): where its first greedy episode starts. 0 when the file has no such view
+    (a recording made otherwise)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(Path(path))
+    origins = [value[0][0] for entry in reader.blueprints() for chunk in reader.store(store=entry).stream().to_chunks()
+               for key, value in chunk.to_record_batch().to_pydict().items()
+               if key.endswith("space_origin") and value and value[0] and value[0][0].endswith("/q_values")]
+    if not origins:
+        return 0
+    frames = [f for chunk in reader.store().stream().to_chunks() if str(chunk.entity_path).lstrip("/") == origins[0]
+              for f in chunk.to_record_batch().column("frame").to_pylist()]
+    return min(frames, default=0)
 
 
 @functools.cache
@@ -558,6 +583,7 @@ def _file_viewer_class():
     class FileViewer(rerun_notebook.Viewer):
         _esm = FILE_VIEWER_ESM % json.dumps(str(rerun_notebook.ESM_MOD))
         _rrd = traitlets.Bytes().tag(sync=True)
+        _start_frame = traitlets.Int(0).tag(sync=True)
 
     return FileViewer
 
@@ -591,7 +617,7 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
         FileViewer = _file_viewer_class()
     size = {"width": width, "height": height, "_width": width, "_height": height, "_url": None}
     if FileViewer is not None:
-        viewer = FileViewer(**size, _rrd=data)
+        viewer = FileViewer(**size, _rrd=data, _start_frame=start_frame(path))
     else:  # inlined assets: the plain viewer, and the file as a message when a view is ready
         viewer = rerun_notebook.Viewer(**size)
 

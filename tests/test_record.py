@@ -71,6 +71,18 @@ def test_blueprint_entities_exist(run):
             assert f"/agents/{agent}/{leaf}" in entities, leaf
 
 
+def test_the_viewer_starts_at_the_shown_agents_first_greedy_episode(run):
+    """`start_frame`: the first frame of the agent in the blueprint's Q(s, ·) view (the recorder
+    shows the MSR agent, whose rollouts come after the baseline's on the frame timeline)."""
+    from msr_tutorial.record import start_frame
+
+    _, _, entities, recorder = run
+    shown_frames, _ = column(entities["/rollouts/dqn_msr2_s0/q_values"], "BarChart:values", "frame")
+    other_frames, _ = column(entities["/rollouts/dqn_s0/q_values"], "BarChart:values", "frame")
+    first = start_frame(recorder.path)
+    assert first == shown_frames.min() > other_frames.min() == 0
+
+
 def test_logged_returns_equal_the_record_table(run):
     _, table, entities, _ = run
     for agent in ("dqn_s1", "dqn_msr2_s0"):

@@ -17,7 +17,7 @@ Screenshots (tests/browser/screenshots/):
 - `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
-  see `test_00_doctor_viewer_and_an_exercise`): the file's blueprint, one recording.
+  see `test_00_doctor_viewer_and_an_exercise`): the file's blueprint, one recording, at its agent's first frame, paused.
 - `03_fig8.png`: notebook 03's saved Fig. 8 as it opens (with the saved paired table and verdict
   asserted shown); `03_viewer.png`: its inline viewer after Run All, asserted as for 00.
 """
@@ -40,6 +40,7 @@ PLAYGROUND_TIMEOUT_S = 90
 """The η playground's quick-mode training (4 agents × 200 episodes) takes seconds; the margin is for
 a loaded machine."""
 SHOTS = Path(__file__).parent / "screenshots"
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def open_notebook(page, lab, name: str):
@@ -278,6 +279,18 @@ def viewer_state(p, name: str):
     return got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
 
 
+def at_start(recording: dict, path: Path) -> None:
+    """The viewer opened the file `path` at the first frame of the shown agent's first greedy
+    episode (`record.start_frame`), paused, as `record.FILE_VIEWER_ESM` asks it to; left alone it
+    follows the file to its last frame."""
+    from msr_tutorial.record import start_frame
+
+    where, first = recording.get("current_time", {}), start_frame(path)
+    assert first > 0  # the shown agent is not the file's first: frame 0 would show another's episode
+    assert (recording.get("play_state"), where.get("timeline"), where.get("time")) == ("paused", "frame", str(first)), \
+        (recording.get("play_state"), where, first)
+
+
 SALTATION_X = ("def saltation_x(r_t, r_prev, sigma=1e-8): return ((r_t + sigma) - (r_prev + sigma)) "
                "/ min(abs(r_t + sigma), abs(r_prev + sigma)) + np.sign(r_t - r_prev)")
 """A right answer to exercise 00.1 on one line (the editor indents typed newlines)."""
@@ -343,6 +356,7 @@ def test_00_doctor_viewer_and_an_exercise(page, lab):
     assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
     assert len(state["views"]) == 5, names
     assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    at_start(state["recordings"][0], ROOT / "data" / "recordings" / "maze_dqn_msr.rrd")
 
     student_solves_an_exercise(p)
     assert page.own_errors() == []
@@ -378,6 +392,7 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
     assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
     assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    at_start(state["recordings"][0], ROOT / "data" / "recordings" / "lunar_dqn_msr.rrd")
     assert page.own_errors() == []
 
 
