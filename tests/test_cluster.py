@@ -113,10 +113,12 @@ def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path, local_300):
 
 
 def _ray_running() -> bool:
-    """Whether a Ray cluster runs on this machine (its GCS server process)."""
+    """Whether a Ray cluster runs on this machine (its GCS server process; a zombie left by an
+    ended cluster, which a container's init may be slow to reap, does not count)."""
     import psutil
 
-    return any("gcs_server" in (p.info["name"] or "") for p in psutil.process_iter(["name"]))
+    return any("gcs_server" in (p.info["name"] or "") and p.info["status"] != psutil.STATUS_ZOMBIE
+               for p in psutil.process_iter(["name", "status"]))
 
 
 @pytest.mark.parametrize("args, message", [

@@ -5,9 +5,10 @@ Each target is resolved by uv (pinned in environment.txt) for that platform's ma
 for Windows, the CUDA packages that PyPI's torch asks for on Linux, with `--only-binary :all:`: a
 package without a wheel for the target fails the test, named. This asks the package index (PyPI,
 or UV_DEFAULT_INDEX / UV_INDEX_URL); where none can be reached (a room without internet) the tests
-are skipped, saying so. The nine resolutions run side by side: about 15 s with a cold cache.
+are skipped, saying so. Eleven resolutions (the nine and the two unsupported): about 10 s here.
 """
 
+import functools
 import os
 import re
 import subprocess
@@ -29,6 +30,7 @@ def _index() -> str:
     return os.environ.get("UV_DEFAULT_INDEX") or os.environ.get("UV_INDEX_URL") or "https://pypi.org/simple/"
 
 
+@functools.cache
 def _reachable(url: str) -> str | None:
     """None, or why the index cannot be reached."""
     try:
@@ -39,8 +41,9 @@ def _reachable(url: str) -> str | None:
         return f"{type(e).__name__}: {e}"
 
 
-def resolve(key: str, python: str, out: Path) -> subprocess.CompletedProcess:
+def resolve(key: str, python: str, out: Path, offline: bool = False) -> subprocess.CompletedProcess:
     cmd, env = course.lock_command(Path(sys.executable), key, python, ROOT / "environment.txt", out)
+    cmd += ["--offline"] if offline else []
     return subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -50,22 +53,38 @@ def missing_wheel(stderr: str) -> str:
     return found.group(1) if found else ""
 
 
-@pytest.fixture(scope="module")
+@functools.cache
+def _resolve_all(folder: Path) -> dict:
+    """{(key, python): (returncode, stderr, the pinned list)} for every target and unsupported one.
+    First one per platform from the index (Python 3.11, side by side), then the others from uv's
+    cache, which those filled (the index pages list every file, so another Python or platform
+    needs no new request; 9 s instead of 50 s here); one that fails offline for want of something
+    in the cache asks the index again."""
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def one(target, offline):
+        out = folder / f"{target[0]}-{target[1]}.txt"
+        done = resolve(*target, out, offline=offline)
+        if offline and done.returncode != 0 and not missing_wheel(done.stderr):
+            done = resolve(*target, out)  # not in the cache: ask the index
+        return target, (done.returncode, done.stderr, out.read_text() if out.is_file() else "")
+
+    first = [(key, "3.11") for key in [*course.PLATFORMS, *course.UNSUPPORTED]]
+    rest = [t for t in TARGETS if t not in first]
+    with ThreadPoolExecutor(max_workers=len(first)) as pool:
+        got = dict(pool.map(lambda t: one(t, False), first))
+    with ThreadPoolExecutor(max_workers=len(rest)) as pool:
+        got.update(pool.map(lambda t: one(t, True), rest))
+    return got
+
+
+@pytest.fixture
 def resolutions(tmp_path_factory):
-    """{(key, python): (returncode, stderr, the pinned list)}, for every target and unsupported one."""
+    """`_resolve_all`, once per test process (the tests of this module may be run apart)."""
     why = _reachable(_index())
     if why:
         pytest.skip(f"no package index reachable at {_index()} ({why}): the platforms are checked where one is")
-    folder = tmp_path_factory.mktemp("locks")
-    jobs = TARGETS + [(key, "3.11") for key in course.UNSUPPORTED]
-
-    def one(target):
-        out = folder / f"{target[0]}-{target[1]}.txt"
-        done = resolve(*target, out)
-        return target, (done.returncode, done.stderr, out.read_text() if out.is_file() else "")
-
-    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        return dict(pool.map(one, jobs))
+    return _resolve_all(tmp_path_factory.getbasetemp() / "platform-locks")
 
 
 @pytest.mark.parametrize("key, python", TARGETS, ids=[f"{k}-py{p}" for k, p in TARGETS])

@@ -19,7 +19,7 @@ Screenshots (tests/browser/screenshots/):
 - `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
   see `test_00_doctor_viewer_and_an_exercise`): the file's blueprint, one recording, at its agent's first frame, paused.
 - `03_fig8.png`: notebook 03's saved Fig. 8 as it opens (with the saved paired table and verdict
-  asserted shown); `03_viewer.png`: its inline viewer after Run All, asserted as for 00.
+  asserted shown); `03_viewer.png`: its inline viewer after its replay cells ran, asserted as for 00.
 """
 
 from __future__ import annotations
@@ -84,6 +84,29 @@ def run_all(page, name: str):
     errors = page.locator(".jp-OutputArea-output[data-mime-type='application/vnd.jupyter.stderr']")
     tracebacks = [t for t in errors.all_inner_texts() if "Traceback" in t]
     assert tracebacks == [], f"{name}: a cell raised: {tracebacks[0][:500]}"
+
+
+def run_cells(page, name: str, sources):
+    """Clear the saved outputs, then run only the code cells that contain each of `sources`, in that
+    order (each selected, Ctrl+Enter, waited for); none may raise. The browser tests check what these
+    cells show; that every cell runs is nbval's test (tests/run.py runs every notebook), so a Run All
+    here would repeat it on a 2-core machine's busiest minutes."""
+    page.get_by_role("menuitem", name="Edit", exact=True).click()
+    page.get_by_role("menuitem", name="Clear Outputs of All Cells", exact=True).click()
+    prompts = page.locator(".jp-CodeCell .jp-InputArea-prompt")
+    wait_for(lambda: all(t.strip() == "[ ]:" for t in prompts.all_text_contents()), "the outputs to clear")
+    for source in sources:
+        cell = code_cell(page, source)
+        cell.locator(".jp-InputArea-prompt").click()
+        page.keyboard.press("Control+Enter")
+        prompt = cell.locator(".jp-InputArea-prompt")
+        deadline = time.time() + RUN_TIMEOUT_S
+        while not re.fullmatch(r"\[\d+\]:", prompt.inner_text().strip()):
+            assert time.time() < deadline, f"{name}: the cell with {source!r} did not finish in {RUN_TIMEOUT_S} s"
+            time.sleep(0.5)
+        errors = cell.locator(".jp-OutputArea-output[data-mime-type='application/vnd.jupyter.stderr']")
+        tracebacks = [t for t in errors.all_inner_texts() if "Traceback" in t]
+        assert tracebacks == [], f"{name}: the cell with {source!r} raised: {tracebacks[0][:500]}"
 
 
 def code_cell(page, source: str):
@@ -258,7 +281,7 @@ def expose_viewers(route):
 
 
 def viewer_state(p, name: str):
-    """After Run All: wait until the inline viewer of the cell `viewer = show(recording)` shows a
+    """After its cell ran: wait until the inline viewer of the cell `viewer = show(recording)` shows a
     recording, let it settle, save its picture and state (SHOTS/<name>_viewer.png, .json), and
     return (its state, its blueprint as JSON text)."""
     cell = code_cell(p, "viewer = show(recording)")
@@ -318,7 +341,7 @@ def student_solves_an_exercise(p):
 
 
 def test_00_doctor_viewer_and_an_exercise(page, lab):
-    """Notebook 00 run in the browser (one Run All for the three checks): its first cell, the doctor,
+    """Notebook 00 in the browser (the cells of the three checks, `run_cells`): its first cell, the doctor,
     passes every check; its inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout
     saved with it (`record.make_blueprint`), as one recording; and a student solves exercise 00.1
     in the editor.
@@ -341,7 +364,9 @@ def test_00_doctor_viewer_and_an_exercise(page, lab):
     p = page.page
     p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "00_start_here.ipynb")
-    run_all(p, "00")
+    run_cells(p, "00", ["report();", 'recording = data_path("recordings", "maze_dqn_msr.rrd")',
+                        "viewer = show(recording)", "from msr_tutorial.exercises import check",
+                        'raise NotImplementedError("write saltation_x")', 'check("00.1", saltation_x)'])
     doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
     wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
     from msr_tutorial import doctor as checklist
@@ -371,8 +396,9 @@ def _timing(request):
 
 def test_03_saved_results_show_and_the_replay_plays(page, lab):
     """Notebook 03 as a student opens it: before anything runs, the saved Fig. 8, the paired table and
-    the verdict show; then Run All (quick mode) raises nothing, and the inline viewer shows
-    data/recordings/lunar_dqn_msr.rrd in the layout saved with it, as one recording."""
+    the verdict show; then its replay cells run (`run_cells`) and the inline viewer shows
+    data/recordings/lunar_dqn_msr.rrd in the layout saved with it, as one recording, at the shown
+    agent's first frame, paused."""
     p = page.page
     p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "03_lunar_lander.ipynb")
@@ -386,7 +412,8 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     wait_for(lambda: verdict.count() == 1, "the verdict's cell")
     wait_for(lambda: shown_text(verdict, "no significant difference"), "the verdict's text", timeout=90)
 
-    run_all(p, "03")
+    run_cells(p, "03", ['STUDY = data_path("lunar_study")', 'recording = data_path("recordings", "lunar_dqn_msr.rrd")',
+                        "viewer = show(recording)"])
     state, blueprint = viewer_state(p, "03")
     names = sorted(v.get("name") or "" for v in state["views"])
     assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
