@@ -3,6 +3,7 @@ one-line refusals (building a real .venv is what `python3 course.py test` itself
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -76,3 +77,33 @@ def test_the_makefile_calls_course_py_for_the_readme_commands():
     makefile = (ROOT / "Makefile").read_text()
     for target in ("lab", "test", "check", "doctor"):
         assert f"\n{target}:\n\t" in makefile and f"$(COURSE) {target}" in makefile, target
+
+
+@pytest.mark.parametrize("system, machine, key", [
+    ("Linux", "x86_64", "linux-x86_64"), ("Darwin", "arm64", "macos-arm64"), ("Windows", "AMD64", "windows-x86_64")])
+def test_each_supported_platform_is_recognised(system, machine, key):
+    assert course.this_platform(system, machine) == key
+
+
+@pytest.mark.parametrize("system, machine, words", [
+    ("Linux", "aarch64", "Linux aarch64 (ARM) is not supported: box2d"),
+    ("Darwin", "x86_64", "Intel macOS is not supported: torch 2.13.0 has no wheel"),
+    ("SunOS", "sparc", "SunOS sparc is not a platform the course is checked on")])
+def test_an_unsupported_platform_is_refused_in_one_line_naming_why(system, machine, words):
+    with pytest.raises(course.CourseError, match=re.escape(words)):
+        course.this_platform(system, machine)
+
+
+def test_a_wheelhouse_for_another_platform_downloads_the_resolved_list_with_its_tags(tmp_path):
+    """`course.py wheelhouse --platform windows-x86_64 --python 3.12`: uv's resolution for Windows
+    (its markers), then pip download of exactly that list (--no-deps) with Windows' tags and ABI."""
+    cmd, env = course.lock_command(Path("py"), "windows-x86_64", "3.12", Path("environment.txt"), tmp_path / "l.txt")
+    assert cmd[:5] == [Path("py"), "-m", "uv", "pip", "compile"]
+    assert cmd[cmd.index("--python-platform") + 1] == "x86_64-pc-windows-msvc" and "--only-binary" in cmd
+    _, mac = course.lock_command(Path("py"), "macos-arm64", "3.11", Path("environment.txt"), tmp_path / "l.txt")
+    assert mac["MACOSX_DEPLOYMENT_TARGET"] == "14.0"  # torch 2.13.0's wheel: macosx_14_0_arm64
+    down = course.download_command(Path("py"), "windows-x86_64", "3.12", tmp_path / "l.txt", tmp_path, None)
+    assert "--no-deps" in down and down[down.index("--platform") + 1] == "win_amd64"
+    assert down[down.index("--abi") + 1] == "cp312" and down[down.index("--python-version") + 1] == "3.12"
+    with pytest.raises(course.CourseError, match="--python 3.10: the course supports Python 3.11 to 3.13"):
+        course.build_wheelhouse(Path("py"), "windows-x86_64", "3.10", tmp_path)
