@@ -471,6 +471,10 @@ def check_widgets(paths: list[Path] | None = None) -> Check:
     return Check(what, True, ", ".join(found))
 
 
+_TRAINED_AGAIN: dict = {}
+"""`check_reproducibility`'s reruns, by config and kernels (a second doctor in one process trains nothing)."""
+
+
 def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: int = REPRO_EPISODES) -> Check:
     """The kernels in force, and whether `part`'s first `episodes` episodes come out of this
     machine bit for bit (ok either way: it says what a rerun here gives; a failure only where the
@@ -496,7 +500,10 @@ def check_reproducibility(root: Path = ROOT, part: str = REPRO_PART, episodes: i
     except (OSError, ValueError, KeyError, TypeError) as e:
         return Check(what, False, f"data/{part} cannot be read ({e})", "see the data/ lines above")
     config = dataclasses.replace(config, episodes=episodes, eval_every=0, checkpoint_every=0)
-    rerun = train(config, progress=False)
+    key = json.dumps([dataclasses.asdict(config), here], sort_keys=True, default=str)
+    if key not in _TRAINED_AGAIN:  # once per process: the same config on the same kernels gives the same table
+        _TRAINED_AGAIN[key] = train(config, progress=False)
+    rerun = _TRAINED_AGAIN[key].copy()
     committed = committed[committed["episode"] <= episodes].reset_index(drop=True)
     differ = [c for c in rerun.columns if not np.array_equal(rerun[c].to_numpy(), committed[c].to_numpy(),
                                                              equal_nan=rerun[c].dtype.kind == "f")]

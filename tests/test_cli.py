@@ -29,11 +29,22 @@ def test_train_writes_table_and_config(tmp_path, capsys):
     (["--env-kwargs", '{"bogus": 1}'], "env_kwargs {'bogus': 1} do not fit env 'maze'"),
     (["--record", "x.rrd", "--frame-every", "0"], "frame_every must be an integer >= 1"),
 ])
-def test_bad_arguments_exit_2_without_traceback(tmp_path, args, message):
-    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--out", str(tmp_path / "o"), *QUICK, *args],
+def test_bad_arguments_exit_2_without_traceback(tmp_path, capsys, args, message):
+    """In this process (`main`, as `python -m msr_tutorial` runs it: any other exception than the
+    exit would fail the test); the command line itself is the next test's."""
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--out", str(tmp_path / "o"), *QUICK, *args])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "o" / "records.csv").exists()
+
+
+def test_a_bad_argument_on_the_command_line_is_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--out", str(tmp_path / "o"), *QUICK,
+                           "--algo", "ppo"],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2
-    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "algo must be one of" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) <= 2, proc.stderr  # argparse's usage line, then the error
 
 
 def test_unwritable_out_exits_2(tmp_path, capsys):

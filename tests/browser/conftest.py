@@ -125,6 +125,9 @@ class Page:
 @pytest.fixture
 def page(browser, request):
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    # 120 s for every action, not Playwright's 30: on a loaded 2-core machine (TEST_JOBS=3 once) a click's
+    # wait for the page and a screenshot's wait for its fonts took longer than 30 s
+    context.set_default_timeout(120_000)
     watched = Page(context.new_page())
 
     def route(r):
