@@ -1,5 +1,8 @@
-"""What several test files share: the tiny run's command-line arguments and config, and the
-command line run in this process."""
+"""What several test files share: the tiny run's command-line arguments and config, the
+command line run in this process, and the cell-time table's columns."""
+
+import importlib.util
+from pathlib import Path
 
 from msr_tutorial.__main__ import main
 
@@ -25,3 +28,15 @@ def one_line_error(code, err, *words):
     assert "Traceback" not in err and err.count("\n") == 1 and err.startswith("python -m msr_tutorial: error: ")
     for w in words:
         assert w in err, (w, err)
+
+
+def _cell_times():
+    """bench/cell_times.py as a module (bench/ is not a package): the table's writer owns its columns."""
+    spec = importlib.util.spec_from_file_location("cell_times", Path(__file__).parents[1] / "bench" / "cell_times.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+CELL_TIMES_COLUMNS = _cell_times().COLUMNS
+"""data/timing/cell_times.csv's columns, as bench/cell_times.py writes them."""

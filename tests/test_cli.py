@@ -4,7 +4,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import QUICK
+from helpers import QUICK, cli
 
 from msr_tutorial import read_records
 from msr_tutorial.__main__ import main, parse_seeds
@@ -32,10 +32,8 @@ def test_train_writes_table_and_config(tmp_path, capsys):
 def test_bad_arguments_exit_2_without_traceback(tmp_path, capsys, args, message):
     """In this process (`main`, as `python -m msr_tutorial` runs it: any other exception than the
     exit would fail the test); the command line itself is the next test's."""
-    with pytest.raises(SystemExit) as e:
-        main(["train", "--out", str(tmp_path / "o"), *QUICK, *args])
-    err = capsys.readouterr().err
-    assert e.value.code == 2 and message in err and "Traceback" not in err, err
+    code, _, err = cli(["train", "--out", tmp_path / "o", *QUICK, *args], capsys)
+    assert code == 2 and message in err and "Traceback" not in err, err
     assert not (tmp_path / "o" / "records.csv").exists()
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import CELL_TIMES_COLUMNS
 
 from msr_tutorial.evaluate import EVAL_COLUMNS, EVALS_COLUMNS, eval_summary, read_eval, write_eval
 from msr_tutorial.records import (
@@ -27,8 +28,6 @@ from msr_tutorial.records import (
 ROOT = Path(__file__).resolve().parent.parent
 TABLES = sorted(ROOT.glob("data/**/*.csv*")) + sorted(ROOT.glob("tests/data/*.csv.gz"))
 DTYPES = {str: "str", int: "int64", float: "float64", bool: "bool"}
-CELL_TIMES_COLUMNS = {"notebook": str, "kind": str, "cell_id": str, "code_cells": int, "seconds": float,
-                      "what": str}  # bench/cell_times.py's COLUMNS (bench/ is not a package)
 
 
 def text_of(path: Path) -> str:

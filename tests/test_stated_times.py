@@ -15,12 +15,12 @@ import re
 from pathlib import Path
 
 import pytest
+from helpers import CELL_TIMES_COLUMNS
 
 from msr_tutorial.records import read_table
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "data" / "timing" / "cell_times.csv"
-COLUMNS = {"notebook": str, "kind": str, "cell_id": str, "code_cells": int, "seconds": float, "what": str}
 
 LIVE = {"00": "82b35e37", "01": "b1eca036", "02": "5cb20c93", "03": "092df450", "04a": "13a71a6c"}
 """The live training cell of each notebook (its nbformat id)."""
@@ -118,7 +118,7 @@ def stated(words: str) -> tuple[float, float]:
 
 @pytest.fixture(scope="module")
 def measured() -> dict:
-    table = read_table(TABLE, COLUMNS, "cell-time table")
+    table = read_table(TABLE, CELL_TIMES_COLUMNS, "cell-time table")
     out = {(r.notebook, r.kind, r.cell_id): r.seconds for r in table.itertuples()}
     out[ALL] = table.loc[table["kind"] == "notebook", "seconds"].sum()
     return out
@@ -151,7 +151,7 @@ def test_no_time_is_stated_that_is_not_listed():
 def test_the_table_names_its_machine_and_covers_every_notebook():
     about = json.loads(TABLE.with_suffix(".json").read_text())
     assert about["runs"] and all(r["cpu"] and r["cores"] for r in about["runs"])
-    table = read_table(TABLE, COLUMNS, "cell-time table")
+    table = read_table(TABLE, CELL_TIMES_COLUMNS, "cell-time table")
     totals = table[table["kind"] == "notebook"]
     assert sorted(totals["notebook"]) == sorted(p.stem for p in (ROOT / "notebooks").glob("[0-9]*.ipynb"))
     for nb, rows in totals.groupby("notebook"):
