@@ -97,16 +97,36 @@ def run_cells(page, name: str, sources):
     wait_for(lambda: all(t.strip() == "[ ]:" for t in prompts.all_text_contents()), "the outputs to clear")
     for source in sources:
         cell = code_cell(page, source)
-        cell.locator(".jp-InputArea-prompt").click()
-        page.keyboard.press("Control+Enter")
         prompt = cell.locator(".jp-InputArea-prompt")
+        start_cell(page, cell, prompt, f"{name}: the cell with {source!r}")
         deadline = time.time() + RUN_TIMEOUT_S
-        while not re.fullmatch(r"\[\d+\]:", prompt.inner_text().strip()):
-            assert time.time() < deadline, f"{name}: the cell with {source!r} did not finish in {RUN_TIMEOUT_S} s"
+        while not re.fullmatch(r"\[\d+\]:", text := prompt.inner_text().strip()):
+            assert time.time() < deadline, (
+                f"{name}: the cell with {source!r} did not finish in {RUN_TIMEOUT_S} s (its prompt: {text!r})")
             time.sleep(0.5)
         errors = cell.locator(".jp-OutputArea-output[data-mime-type='application/vnd.jupyter.stderr']")
         tracebacks = [t for t in errors.all_inner_texts() if "Traceback" in t]
         assert tracebacks == [], f"{name}: the cell with {source!r} raised: {tracebacks[0][:500]}"
+
+
+def start_cell(page, cell, prompt, what: str, tries: int = 3, started_within_s: float = 15):
+    """Select `cell` (a click on its prompt, checked: JupyterLab marks it active) and run it from the
+    Run menu, which acts on the active cell wherever the keyboard's focus is. A Ctrl+Enter here was
+    lost once in CI (the prompt stayed "[ ]:" for 150 s after notebook 00's viewer cell: the click or
+    the key went elsewhere while the page moved). JupyterLab shows "[*]:" the moment it sends the
+    cell, so a prompt still "[ ]:" after `started_within_s` is a run that was not asked for: tried
+    again, `tries` times in all."""
+    for _ in range(tries):
+        prompt.click()
+        wait_for(lambda: "jp-mod-active" in (cell.get_attribute("class") or ""), f"{what} to be selected")
+        page.get_by_role("menuitem", name="Run", exact=True).click()
+        page.get_by_role("menuitem", name=re.compile(r"^Run Selected Cells?(?![s ]*and)")).click()  # its name ends with the shortcut
+        deadline = time.time() + started_within_s
+        while time.time() < deadline:
+            if prompt.inner_text().strip() != "[ ]:":
+                return
+            time.sleep(0.5)
+    raise AssertionError(f"{what} did not start: its prompt stayed '[ ]:' after {tries} tries from the Run menu")
 
 
 def code_cell(page, source: str):
