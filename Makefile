@@ -11,7 +11,7 @@ WHEELHOUSE ?=
 COURSE := WHEELHOUSE=$(WHEELHOUSE) $(PYTHON) course.py
 
 .PHONY: lab test check doctor exercises strip-notebooks bench bench-ray bench-study bench-live data uav-calibration uav-study lunar-study manifest venv \
-	wheelhouse clean
+	wheelhouse site clean
 
 # .venv from environment.txt, this package (editable), the kernel `msr-tutorial` and JupyterLab's settings
 # for it (no news toast, no update check): course.py build_venv.
@@ -24,6 +24,12 @@ lab:
 # The pre-flight checklist: versions, the kernel, data/, the viewer's offline assets, the widgets' front end.
 doctor:
 	$(COURSE) doctor
+
+# The course as a static website in site/ (Sphinx + MyST-NB, docs/build.py): the committed notebooks with their
+# saved outputs (nothing runs), the recordings playing in rerun's web viewer served by the site itself.
+# Preview: python -m http.server -d site 8000 --bind 127.0.0.1
+site:
+	$(COURSE) site
 
 # Unit tests on every core (pytest-xdist; conftest.py says what runs beside what; TEST_JOBS=1: one
 # after another) and, beside them in a process of their own, every notebook top to bottom in quick
@@ -164,4 +170,4 @@ wheelhouse:
 		$(if $(TORCH_INDEX),--torch-index $(TORCH_INDEX))
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis site

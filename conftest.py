@@ -41,8 +41,9 @@ def pytest_collection_modifyitems(config, items):
             continue
         if item.get_closest_marker("ray"):
             item.add_marker(pytest.mark.xdist_group("ray"))
-        if "browser" in item.path.parts:  # one JupyterLab and one Chromium for all of them
+        if "browser" in item.path.parts:  # one JupyterLab and one Chromium for all of them; the site's own
             item.add_marker(pytest.mark.browser)
-            item.add_marker(pytest.mark.xdist_group("browser"))
+            group = "site" if item.path.name == "test_site_in_browser.py" else "browser"
+            item.add_marker(pytest.mark.xdist_group(group))
         if item.path.name in WHOLE_FILES:
             item.add_marker(pytest.mark.xdist_group(f"file {item.path.name}"))

@@ -6,6 +6,7 @@
     python3 course.py doctor    pre-flight checklist: versions, the kernel, data/, viewer, widgets
     python3 course.py venv      only build .venv (the others do it on first use)
     python3 course.py wheelhouse [--platform P --python 3.X]   every wheel for an offline room
+    python3 course.py site      the course as a static website in site/ (docs/build.py; no notebook runs)
 
 On Windows `py course.py lab`. Each command first builds `.venv` where it is missing or older than
 environment.txt or pyproject.toml: `python -m venv`, the pinned environment.txt, this package
@@ -232,14 +233,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="course.py", description=__doc__,
                                      epilog="test and check pass any further arguments on to pytest",
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("lab", "test", "check", "doctor", "venv", "wheelhouse"))
+    parser.add_argument("command", choices=("lab", "test", "check", "doctor", "venv", "wheelhouse", "site"))
     parser.add_argument("--wheelhouse", default=os.environ.get("WHEELHOUSE") or None,
                         help="install .venv from the wheels in this folder alone (no network)")
     parser.add_argument("--platform", default=None, choices=tuple(PLATFORMS),
                         help="wheelhouse: the laptops' platform (default: this machine's)")
     parser.add_argument("--python", default=None, metavar="3.X",
                         help=f"wheelhouse: the laptops' Python, {supported()} (default: this one's)")
-    parser.add_argument("--dest", default="wheelhouse", help="wheelhouse: the folder (default: wheelhouse)")
+    parser.add_argument("--dest", default=None, help="wheelhouse: the folder (default: wheelhouse); site: the "
+                                                     "built site's folder (default: site)")
     parser.add_argument("--torch-index", default=os.environ.get("TORCH_INDEX") or None, metavar="URL",
                         help="wheelhouse for Linux: an index with torch's CPU build, e.g. "
                              "https://download.pytorch.org/whl/cpu (default: where pip finds torch here)")
@@ -254,8 +256,11 @@ def main(argv: list[str] | None = None) -> int:
         if opts.command == "wheelhouse":
             key = opts.platform or this_platform()
             python = opts.python or f"{sys.version_info[0]}.{sys.version_info[1]}"
-            build_wheelhouse(py, key, python, Path(opts.dest).resolve(), opts.torch_index)
+            build_wheelhouse(py, key, python, Path(opts.dest or "wheelhouse").resolve(), opts.torch_index)
             return 0
+        if opts.command == "site":
+            return subprocess.call([str(py), str(ROOT / "docs" / "build.py"), "--out",
+                                    str(Path(opts.dest or ROOT / "site").resolve())], cwd=ROOT)
         if opts.command == "lab":
             return subprocess.call([str(c) for c in lab_command(py, _is_root())], cwd=ROOT / "notebooks", env=env)
         if opts.command == "doctor":

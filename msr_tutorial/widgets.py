@@ -20,7 +20,8 @@ from .msr import MAX_GAIN, magnify, msr_reward
 from .plots import plot_curves
 from .records import group_label, labels
 
-__all__ = ["eta_text", "ETA_READOUT", "draw_magnify", "draw_sequence", "setting_colors", "draw_selection",
+__all__ = ["ETA_SLIDER", "eta_values", "eta_text", "ETA_READOUT", "draw_magnify", "draw_sequence", "setting_colors",
+           "draw_selection",
            "eta_explorer", "sequence_explorer", "curve_selector", "parse_etas", "playground_config",
            "PlaygroundResult", "playground_stats", "playground_run", "draw_playground", "playground_tables",
            "eta_playground"]
@@ -32,6 +33,18 @@ prints: 2, 2.38, 0.297."""
 
 NOTHING_TICKED = "tick one or more settings (Ctrl/⌘-click for several)"
 """What `draw_selection` shows when no setting is ticked."""
+
+
+ETA_SLIDER = {"base": 2, "min": -2, "max": 4, "step": 0.25}
+"""The η sliders' scale (ipywidgets' FloatLogSlider): η = 2^k for k from −2 to 4 in steps of ¼, so
+0.25 … 16 with 2 in the middle; `eta_values` lists the steps (the website's static slider)."""
+
+
+def eta_values() -> list[float]:
+    """Every η the sliders can show (`ETA_SLIDER`), smallest first."""
+    s = ETA_SLIDER
+    n = round((s["max"] - s["min"]) / s["step"])
+    return [float(s["base"] ** (s["min"] + k * s["step"])) for k in range(n + 1)]
 
 
 def eta_text(eta: float) -> str:
@@ -134,8 +147,7 @@ def eta_explorer(eta: float = 2.0):
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     plt.close(fig)
-    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η",
-                              readout_format=ETA_READOUT)
+    slider = w.FloatLogSlider(value=eta, **ETA_SLIDER, description="η", readout_format=ETA_READOUT)
     return _interactive(lambda eta: draw_magnify(axes, eta), fig, eta=slider)
 
 
@@ -146,8 +158,7 @@ def sequence_explorer(sequences: dict[str, np.ndarray], eta: float = 2.0):
 
     fig, ax = plt.subplots(figsize=(10, 4))
     plt.close(fig)
-    slider = w.FloatLogSlider(value=eta, base=2, min=-2, max=4, step=0.25, description="η",
-                              readout_format=ETA_READOUT)
+    slider = w.FloatLogSlider(value=eta, **ETA_SLIDER, description="η", readout_format=ETA_READOUT)
     pick = w.Dropdown(options=list(sequences), description="episode")
     return _interactive(lambda eta, name: draw_sequence(ax, sequences[name], eta, name), fig, eta=slider, name=pick)
 

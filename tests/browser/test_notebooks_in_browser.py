@@ -120,7 +120,8 @@ def start_cell(page, cell, prompt, what: str, tries: int = 3, started_within_s: 
         prompt.click()
         wait_for(lambda: "jp-mod-active" in (cell.get_attribute("class") or ""), f"{what} to be selected")
         page.get_by_role("menuitem", name="Run", exact=True).click()
-        page.get_by_role("menuitem", name=re.compile(r"^Run Selected Cells?(?![s ]*and)")).click()  # its name ends with the shortcut
+        # the item's name ends with its shortcut; not "Run Selected Cell and ..."
+        page.get_by_role("menuitem", name=re.compile(r"^Run Selected Cells?(?![s ]*and)")).click()
         deadline = time.time() + started_within_s
         while time.time() < deadline:
             if prompt.inner_text().strip() != "[ ]:":
