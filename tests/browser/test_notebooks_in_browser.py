@@ -111,14 +111,22 @@ def run_cells(page, name: str, sources):
 
 def start_cell(page, cell, prompt, what: str, tries: int = 3, started_within_s: float = 15):
     """Select `cell` (a click on its prompt, checked: JupyterLab marks it active) and run it from the
-    Run menu, which acts on the active cell wherever the keyboard's focus is. A Ctrl+Enter here was
-    lost once in CI (the prompt stayed "[ ]:" for 150 s after notebook 00's viewer cell: the click or
-    the key went elsewhere while the page moved). JupyterLab shows "[*]:" the moment it sends the
-    cell, so a prompt still "[ ]:" after `started_within_s` is a run that was not asked for: tried
-    again, `tries` times in all."""
+    Run menu, which acts on the active cell wherever the keyboard's focus is.
+
+    Each try waits first until the cell stands still on the page: an output above it that grows after
+    its cell finished (notebook 00's viewer, 200 px at its opening, then 620) moves the cells below,
+    and a click aimed before the move lands on another cell. That happened in CI twice: once the
+    click selected another cell and Ctrl+Enter ran that one (the prompt stayed "[ ]:" for 150 s),
+    once the cell was never selected. JupyterLab shows "[*]:" the moment it sends the cell, so a
+    prompt still "[ ]:" after `started_within_s` is a run that was not asked for: tried again."""
     for _ in range(tries):
+        stands_still(cell, what)
         prompt.click()
-        wait_for(lambda: "jp-mod-active" in (cell.get_attribute("class") or ""), f"{what} to be selected")
+        try:
+            wait_for(lambda: "jp-mod-active" in (cell.get_attribute("class") or ""), f"{what} to be selected",
+                     timeout=10)
+        except AssertionError:
+            continue
         page.get_by_role("menuitem", name="Run", exact=True).click()
         # the item's name ends with its shortcut; not "Run Selected Cell and ..."
         page.get_by_role("menuitem", name=re.compile(r"^Run Selected Cells?(?![s ]*and)")).click()
@@ -127,7 +135,21 @@ def start_cell(page, cell, prompt, what: str, tries: int = 3, started_within_s: 
             if prompt.inner_text().strip() != "[ ]:":
                 return
             time.sleep(0.5)
-    raise AssertionError(f"{what} did not start: its prompt stayed '[ ]:' after {tries} tries from the Run menu")
+    raise AssertionError(f"{what} did not start: {tries} tries to select it and run it from the Run menu")
+
+
+def stands_still(locator, what: str, still_s: float = 1.5, timeout: float = 60):
+    """Wait until `locator` (scrolled into view) keeps its place and size for `still_s`."""
+    locator.scroll_into_view_if_needed()
+    last, since, deadline = None, time.time(), time.time() + timeout
+    while time.time() < deadline:
+        box = locator.bounding_box()
+        if box != last:
+            last, since = box, time.time()
+        elif time.time() - since >= still_s:
+            return
+        time.sleep(0.25)
+    raise AssertionError(f"{what} kept moving on the page for {timeout} s")
 
 
 def code_cell(page, source: str):
