@@ -36,9 +36,11 @@ class Server(http.server.ThreadingHTTPServer):
             super().handle_error(request, client_address)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def site(tmp_path_factory):
-    """The built site, served on 127.0.0.1: (its folder, its address)."""
+    """The built site, served on 127.0.0.1: (its folder, its address). Session-scoped: a module's
+    fixture is torn down whenever the worker turns to another module's test, and under xdist this
+    group's tests come between others (the site was built twice in a run)."""
     out = tmp_path_factory.mktemp("site") / "site"
     build = subprocess.run([sys.executable, str(ROOT / "docs" / "build.py"), "--out", str(out)], cwd=ROOT,
                            capture_output=True, text=True, timeout=600)
