@@ -25,6 +25,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SHOTS = Path(__file__).parent / "screenshots"
 
 
+VIEWERS = {"00_start_here.html", "01_maze_msr_idea.html", "03_lunar_lander.html", "04b_uav_table1.html"}
+"""The lessons that show a recording (`show(recording)`)."""
+
+
 class Quiet(http.server.SimpleHTTPRequestHandler):
     def log_message(self, *args):
         pass
@@ -66,7 +70,8 @@ MATH = """() => ({formulas: document.querySelectorAll('.math').length,
 def test_every_page_opens_with_its_images_and_math(site, page):
     """Every page: loads with no console error and no request to another machine, every image
     shown, every formula typeset by the site's own MathJax (no merror); the pages expected are all
-    there (the seven lessons, their solutions, the workshop guide, how data/ was made)."""
+    there (the seven lessons, their solutions, the workshop guide, how data/ was made); each lesson
+    with a recording has its viewer's place."""
     out, url = site
     names = pages(out)
     lessons = sorted(p.stem for p in (ROOT / "notebooks").glob("[0-9]*.ipynb"))
@@ -74,6 +79,10 @@ def test_every_page_opens_with_its_images_and_math(site, page):
                 *(f"{n}.html" for n in lessons), *(f"solutions/{n}_solutions.html" for n in lessons)}
     assert expected <= set(names), sorted(expected - set(names))
     p = page.page
+    # the viewers stay still here (an empty stand-in for their module): each would compile the 67 MB wasm
+    # and draw on the CPU while the test reads its page; test_the_recording_plays_in_the_page plays one
+    p.route("**/file_viewer.js", lambda route: route.fulfill(
+        body="export default { render() {} };", content_type="text/javascript"))
     with_math = []
     for name in names:
         p.goto(url + name, wait_until="load")
@@ -89,6 +98,8 @@ def test_every_page_opens_with_its_images_and_math(site, page):
             table = p.locator("main table").filter(has_text="replicated")
             assert table.count() >= 1, "the landing page's verdict table"
             p.screenshot(path=str(SHOTS / "site_index.png"))
+        if name in VIEWERS:
+            assert p.locator(".msr-viewer").count() == 1, name
         if name.startswith("0") and not name.startswith("solutions/"):  # a lesson: its download link
             link = p.locator("a[href$='.ipynb']").first
             assert link.get_attribute("href").endswith(f"_sources/{name[:-5]}.ipynb"), link.get_attribute("href")
