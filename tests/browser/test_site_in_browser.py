@@ -42,9 +42,9 @@ class Server(http.server.ThreadingHTTPServer):
 
 @pytest.fixture(scope="session")
 def site(tmp_path_factory):
-    """The built site, served on 127.0.0.1: (its folder, its address). Session-scoped: a module's
-    fixture is torn down whenever the worker turns to another module's test, and under xdist this
-    group's tests come between others (the site was built twice in a run)."""
+    """The built site, served on 127.0.0.1: (its folder, its address). Session-scoped, so that it is
+    built once per worker whatever the scheduling (it was built twice in a run while the xdist group
+    "site" was not in effect: tests/test_tiers.py)."""
     out = tmp_path_factory.mktemp("site") / "site"
     build = subprocess.run([sys.executable, str(ROOT / "docs" / "build.py"), "--out", str(out)], cwd=ROOT,
                            capture_output=True, text=True, timeout=600)
