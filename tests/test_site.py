@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import re
 from pathlib import Path
 
 import pytest
@@ -91,7 +90,7 @@ def test_every_cell_that_needs_a_kernel_has_a_stand_in_on_its_page():
     for name, source, outputs in _lesson_code_cells():
         if outputs or not source.startswith("# NBVAL_IGNORE_OUTPUT"):
             continue
-        calls = [c for c in msr_site.WIDGETS if re.search(rf"^\s*(\w+\s*=\s*)?{re.escape(c)}", source, re.M)]
+        calls = msr_site.widget_calls(source)
         viewer = bool(msr_site.VIEWER_CALL.search(source))
         assert calls or viewer, f"{name}: a cell with no saved output that the site does not stand in for: {source!r}"
         covered.update(calls)

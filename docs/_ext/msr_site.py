@@ -32,6 +32,11 @@ LOCAL = ("An interactive widget: it needs a running notebook (a kernel), so it d
          '<a href="{prefix}index.html#run-it-yourself">Run it yourself</a>).')
 
 
+def widget_calls(source: str) -> list[str]:
+    """The entries of `WIDGETS` that a cell calls (at a line's start, maybe assigned; not an import)."""
+    return [call for call in WIDGETS if re.search(rf"^\s*(\w+\s*=\s*)?{re.escape(call)}", source, re.M)]
+
+
 def cell_source(cell: nodes.Element) -> str:
     blocks = [n for n in cell.findall(nodes.literal_block)
               if any(p.get("nb_element") == "cell_code_source" for p in _parents(n))]
@@ -104,12 +109,11 @@ def add_kernel_free_parts(app, doctree, docname: str) -> None:
 
             start = start_frame(static / "recordings" / names[-1])
             extra.append(nodes.raw("", viewer_html(prefix, names[-1], start), format="html"))
-        for call, instead in WIDGETS.items():
-            if re.search(rf"^\s*(\w+\s*=\s*)?{re.escape(call)}", source, re.M):  # a call, not an import
-                extra.append(note(LOCAL.format(prefix=prefix) + " " + instead))
-                if call == "eta_explorer(":
-                    frames = json.loads((static / "eta_explorer" / "frames.json").read_text(encoding="utf-8"))
-                    extra.append(nodes.raw("", eta_slider_html(prefix, frames), format="html"))
+        for call in widget_calls(source):
+            extra.append(note(LOCAL.format(prefix=prefix) + " " + WIDGETS[call]))
+            if call == "eta_explorer(":
+                frames = json.loads((static / "eta_explorer" / "frames.json").read_text(encoding="utf-8"))
+                extra.append(nodes.raw("", eta_slider_html(prefix, frames), format="html"))
         if extra:
             parent = cell.parent
             at = parent.index(cell) + 1

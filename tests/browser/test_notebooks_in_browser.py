@@ -345,6 +345,16 @@ def viewer_state(p, name: str):
     return got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
 
 
+def shows_the_files_layout(state: dict, blueprint: str) -> list[str]:
+    """The viewer shows the recording's own blueprint (`record.make_blueprint`: its two tabs and our
+    view names, which rerun's automatic layout has not), as one recording; returns the views' names."""
+    names = sorted(v.get("name") or "" for v in state["views"])
+    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
+    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
+    assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    return names
+
+
 def at_start(recording: dict, path: Path) -> None:
     """The viewer opened the file `path` at the first frame of the shown agent's first greedy
     episode (`record.start_frame`), paused, as `record.FILE_VIEWER_ESM` asks it to; left alone it
@@ -419,11 +429,8 @@ def test_00_doctor_viewer_and_an_exercise(page, lab):
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"), timeout=60_000)
 
     state, blueprint = viewer_state(p, "00")
-    names = sorted(v.get("name") or "" for v in state["views"])
-    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
-    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
+    names = shows_the_files_layout(state, blueprint)
     assert len(state["views"]) == 5, names
-    assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
     at_start(state["recordings"][0], ROOT / "data" / "recordings" / "maze_dqn_msr.rrd")
 
     student_solves_an_exercise(p)
@@ -458,10 +465,7 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     run_cells(p, "03", ['STUDY = data_path("lunar_study")', 'recording = data_path("recordings", "lunar_dqn_msr.rrd")',
                         "viewer = show(recording)"])
     state, blueprint = viewer_state(p, "03")
-    names = sorted(v.get("name") or "" for v in state["views"])
-    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
-    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
-    assert len(state["recordings"]) == 1, f"{len(state['recordings'])} recordings in the viewer's sources"
+    shows_the_files_layout(state, blueprint)
     at_start(state["recordings"][0], ROOT / "data" / "recordings" / "lunar_dqn_msr.rrd")
     assert page.own_errors() == []
 

@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from test_notebooks_in_browser import EXPOSE_VIEWERS, VIEWER_STATE, at_start, wait_for
+from test_notebooks_in_browser import VIEWER_STATE, at_start, expose_viewers, shows_the_files_layout, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = Path(__file__).parent / "screenshots"
@@ -153,7 +153,7 @@ def test_the_recording_plays_in_the_page(site, page):
     the page)."""
     _, url = site
     p = page.page
-    p.route("**/widget.js", lambda route: route.fulfill(response=(r := route.fetch()), body=r.text() + EXPOSE_VIEWERS))
+    p.route("**/widget.js", expose_viewers)
     p.goto(url + "00_start_here.html", wait_until="load")
     viewer = p.locator(".msr-viewer")
     assert viewer.count() == 1
@@ -168,10 +168,7 @@ def test_the_recording_plays_in_the_page(site, page):
     got = wait_for(lambda: (g := shown()) and g["state"]["recordings"][0].get("play_state") == "paused" and g,
                    "the viewer to pause at the start", timeout=90, every=2)
     state, blueprint = got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
-    names = sorted(v.get("name") or "" for v in state["views"])
-    assert "rollouts (timeline: frame)" in blueprint and "training (timeline: episode)" in blueprint, names
-    assert {"reward: raw vs MSR", "Q(s, ·)", "episodic return (raw)", "hit rate"} <= set(names), names
-    assert len(state["recordings"]) == 1
+    shows_the_files_layout(state, blueprint)
     at_start(state["recordings"][0], ROOT / "data" / "recordings" / "maze_dqn_msr.rrd")
     viewer.scroll_into_view_if_needed()
     viewer.screenshot(path=str(SHOTS / "site_00_viewer.png"))
