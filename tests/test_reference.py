@@ -27,6 +27,15 @@ rounding). The rule fails on a changed hyper-parameter (γ 0.99 → 0.98: td_los
 first update); it cannot see a one-ulp change of the update (the learning rate one float32 ulp
 up moves td_loss by 1e-6, as another CPU does) — only the exact comparison can, and does.
 
+**Only the first `TOLERANCE_EPISODES` episodes are trained** by the tests (`checked`): an agent's
+first episodes do not depend on how many follow (an agent that finished keeps stepping, unrecorded),
+so a run of 30 episodes is, row for row, the stored 60-episode table's rows of episodes 1-30
+(`first`; the compatible tables' test compares them bit for bit on every case). Those rows are what
+the tolerance rule reads anyway, and a kernel's or an update's change shows from the first update
+on; the maze's later episodes are the long ones (1,608 of 11,313 steps in episodes 1-30 of
+`reference_dqn`), so this is a fifth of the training. The stored tables stay whole: `write_tables`
+makes them with every episode.
+
 After an intended change of learning, remake the compatible tables and say so in the commit:
     MSR_KERNELS=compatible python tests/test_reference.py
 """
@@ -99,31 +108,43 @@ def assert_same_table(table, expected):
         np.testing.assert_array_equal(table[col].to_numpy(), expected[col].to_numpy(), err_msg=col)
 
 
+def first(table, episodes: int = TOLERANCE_EPISODES):
+    """The rows of every agent's first `episodes` episodes, in the table's order, numbered from 0."""
+    return table[table["episode"].to_numpy() <= episodes].reset_index(drop=True)
+
+
 def assert_within_rounding(table, expected):
     """The tolerance rule (module docstring): over each agent's first TOLERANCE_EPISODES episodes,
     every column exact but td_loss, td_loss within TD_LOSS_RTOL."""
     assert list(table.columns) == list(COLUMNS)
-    first = table["episode"].to_numpy() <= TOLERANCE_EPISODES
-    assert np.array_equal(first, expected["episode"].to_numpy() <= TOLERANCE_EPISODES), "episode"
+    table, expected = first(table), first(expected)
+    assert np.array_equal(table["episode"].to_numpy(), expected["episode"].to_numpy()), "episode"
     for col in COLUMNS:
-        got, want = table[col].to_numpy()[first], expected[col].to_numpy()[first]
+        got, want = table[col].to_numpy(), expected[col].to_numpy()
         if col == "td_loss":
             np.testing.assert_allclose(got, want, rtol=TD_LOSS_RTOL, atol=0, err_msg=col)
         else:
             np.testing.assert_array_equal(got, want, err_msg=col)
 
 
+def checked(name: str):
+    """A reference case's config as the tests train it: its first TOLERANCE_EPISODES episodes."""
+    config = CASES[name]()
+    return dataclasses.replace(config, episodes=min(config.episodes, TOLERANCE_EPISODES))
+
+
 @functools.cache
 def native_table(name: str, **changes):
-    """This process's run of a reference case (native kernels unless MSR_KERNELS says otherwise)."""
-    return train(dataclasses.replace(CASES[name](), **changes), progress=False)
+    """This process's run of a reference case, `checked` (native kernels unless MSR_KERNELS says otherwise)."""
+    return train(dataclasses.replace(checked(name), **changes), progress=False)
 
 
-def write_tables(out: Path) -> dict:
-    """Train every case into `out`/<name>.csv.gz, with the kernels in force in `out`/KERNELS.json."""
+def write_tables(out: Path, whole: bool = True) -> dict:
+    """Train every case into `out`/<name>.csv.gz, with the kernels in force in `out`/KERNELS.json;
+    `whole=False`: the cases as the tests train them (`checked`)."""
     out.mkdir(parents=True, exist_ok=True)
     for name, config in CASES.items():
-        write_records(out / f"{name}.csv.gz", train(config(), progress=False))
+        write_records(out / f"{name}.csv.gz", train(config() if whole else checked(name), progress=False))
     made_with = kernels.in_force()
     (out / "KERNELS.json").write_text(json.dumps(made_with, indent=2) + "\n")
     return made_with
@@ -132,6 +153,14 @@ def write_tables(out: Path) -> dict:
 @pytest.mark.parametrize("name", list(CASES))
 def test_today_s_trainer_is_within_rounding_of_the_earlier_tables(name):
     assert_within_rounding(native_table(name), read_records(DATA / f"{name}.csv.gz"))
+
+
+def test_a_shorter_run_is_the_first_episodes_of_a_longer_one():
+    """What `checked` rests on, bit for bit: 15 episodes of a case are the rows of episodes 1-15 of its
+    30-episode run (the maze's, with MSR and its baseline, and the UAV's)."""
+    for name in ("reference_fused_dqn", "v2_uav_dqn"):
+        short = train(dataclasses.replace(checked(name), episodes=TOLERANCE_EPISODES // 2), progress=False)
+        assert_same_table(short, first(native_table(name), TOLERANCE_EPISODES // 2))
 
 
 @pytest.mark.parametrize("fused", [False, True], ids=["foreach", "fused"])
@@ -174,7 +203,7 @@ def compatible_subprocess(tmp_path_factory):
     out = tmp_path_factory.mktemp("compatible")
     env = {**os.environ, kernels.ENV_VAR: "compatible"}
     with open(out / "stderr.txt", "w") as err:
-        run = subprocess.Popen([sys.executable, __file__, "--out", str(out)], env=env, stdout=subprocess.DEVNULL,
+        run = subprocess.Popen([sys.executable, __file__, "--checked", str(out)], env=env, stdout=subprocess.DEVNULL,
                                stderr=err)
     yield run, out
     if run.poll() is None:
@@ -196,8 +225,9 @@ def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run
     out, made_with = compatible_run
     stored = json.loads((COMPATIBLE / "KERNELS.json").read_text())
     table, expected = read_records(out / f"{name}.csv.gz"), read_records(COMPATIBLE / f"{name}.csv.gz")
+    assert table["episode"].max() == checked(name).episodes
     if kernels.same_results(made_with, stored):
-        assert_same_table(table, expected)
+        assert_same_table(table, first(expected))
     else:
         warnings.warn(f"the compatible kernels are not in force here ({kernels.describe(made_with)}): "
                       f"{name} compared by the tolerance rule, not bit for bit", stacklevel=1)
@@ -205,8 +235,8 @@ def test_the_compatible_kernels_reproduce_the_stored_tables(name, compatible_run
 
 
 if __name__ == "__main__":
-    if sys.argv[1:2] == ["--out"]:
-        write_tables(Path(sys.argv[2]))
+    if sys.argv[1:2] == ["--checked"]:  # the tests' subprocess
+        write_tables(Path(sys.argv[2]), whole=False)
     elif kernels.in_force()["setting"] != "compatible":
         sys.exit("remake the stored tables under the compatible kernels: MSR_KERNELS=compatible python "
                  "tests/test_reference.py")
