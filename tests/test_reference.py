@@ -33,7 +33,7 @@ so a run of 30 episodes is, row for row, the stored 60-episode table's rows of e
 (`first`; the compatible tables' test compares them bit for bit on every case). Those rows are what
 the tolerance rule reads anyway, and a kernel's or an update's change shows from the first update
 on; the maze's later episodes are the long ones (1,608 of 11,313 steps in episodes 1-30 of
-`reference_dqn`), so this is a fifth of the training. The stored tables stay whole: `write_tables`
+`reference_dqn`, 2,846 of 12,822 in `reference_fused_dueling`). The stored tables stay whole: `write_tables`
 makes them with every episode.
 
 After an intended change of learning, remake the compatible tables and say so in the commit:
