@@ -19,11 +19,16 @@ pytestmark = [pytest.mark.slow, pytest.mark.ray]  # ../conftest.py: the tiers (o
 SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
 
 
-@pytest.fixture(scope="module")
-def local_300(tmp_path_factory):
-    """The local run the interrupted Ray studies must end with (trained once: one worker runs the Ray tests)."""
-    out = tmp_path_factory.mktemp("local")
-    study.run_study("maze", out, progress=False, seeds=(0, 1), episodes=300, eval_episodes=3, checkpoint_every=500)
+LONG = ["--seeds", "0-1", "--episodes", "150", "--eval-episodes", "3", "--checkpoint-every", "300"]
+"""The study that gets interrupted: long enough that a chunk checkpoints (every 300 steps) well before it
+ends (its agents' 150 episodes take about 2,150 steps)."""
+
+
+@pytest.fixture
+def local_long(tmp_path):
+    """The local run of LONG that the interrupted Ray study must end with."""
+    out = tmp_path / "local"
+    study.run_study("maze", out, progress=False, seeds=(0, 1), episodes=150, eval_episodes=3, checkpoint_every=300)
     return out
 
 
@@ -70,46 +75,45 @@ def _cli(*args, **kw):
 
 @pytest.mark.ray
 @pytest.mark.slow
-def test_a_chunk_whose_worker_is_killed_is_retried_and_the_result_is_the_same(tmp_path, local_300):
-    """The chunk of seed 0 is killed (SIGKILL to its Ray worker) after its first checkpoint; Ray
-    runs the task again, it resumes from the checkpoint, and the merged part equals a local run."""
-    args = ["--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500"]
-    run = _cli("study", "maze", *args, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray"))
-    chunk = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep" / "seeds-0"
-    deadline, killed = time.monotonic() + 240, None
-    while killed is None and time.monotonic() < deadline and run.poll() is None:
-        if (chunk / "eta_sweep" / "checkpoint.pt").exists() and (chunk / ".worker").exists():
-            killed = int((chunk / ".worker").read_text())
-            os.kill(killed, signal.SIGKILL)
-        time.sleep(0.05)
-    out, err = run.communicate(timeout=300)
-    assert killed is not None, f"the chunk finished before it could be killed: {err[-2000:]}"
-    assert run.returncode == 0, err[-2000:]
-    assert "eta_sweep: 3600 rows for 12 agents" in out
-    assert "3600/3600" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
-    _same_part(local_300 / "eta_sweep", tmp_path / "ray" / "eta_sweep")
-
-
-@pytest.mark.ray
-@pytest.mark.slow
-def test_an_interrupted_ray_study_resumes_where_it_stopped(tmp_path, local_300):
-    """SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
-    the same command again skips what is done, resumes the rest and ends with the local run's files."""
-    args = ["study", "maze", "--seeds", "0-1", "--episodes", "300", "--eval-episodes", "3", "--checkpoint-every", "500",
-            "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray"), "--no-progress"]
-    run = _cli(*args)
-    chunk = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep" / "seeds-1" / "eta_sweep"
+def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path, local_long):
+    """Two failures in one study (each Ray driver costs ~25 s to start, so they share one):
+    1. SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
+       and nothing is merged from the unfinished study.
+    2. The same command again skips what is done and resumes the rest; there the interrupted chunk
+       (seed 1's) is killed (SIGKILL to its Ray worker) after a checkpoint it wrote in this run: Ray
+       runs the task again and it resumes from that checkpoint.
+    The merged part equals the local run, and one progress bar counted every chunk's episodes."""
+    args = ["study", "maze", *LONG, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray")]
+    chunks = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep"
+    run = _cli(*args, "--no-progress")
     deadline = time.monotonic() + 240
-    while not (chunk / "checkpoint.pt").exists() and time.monotonic() < deadline and run.poll() is None:
+    while not (chunks / "seeds-1" / "eta_sweep" / "checkpoint.pt").exists() and time.monotonic() < deadline \
+            and run.poll() is None:
         time.sleep(0.05)
     run.send_signal(signal.SIGTERM)
     out, err = run.communicate(timeout=120)
     assert run.returncode == 143 and "terminated (SIGTERM); run the same command again" in err, err[-2000:]
     assert not (tmp_path / "ray" / "eta_sweep").exists()  # nothing merged from an unfinished study
+
+    started = time.time_ns()
     again = _cli(*args)
+    worker, checkpoint = chunks / "seeds-1" / ".worker", chunks / "seeds-1" / "eta_sweep" / "checkpoint.pt"
+    deadline, killed = time.monotonic() + 240, None
+    while killed is None and time.monotonic() < deadline and again.poll() is None:
+        try:  # this run's worker (not the first run's file), after a checkpoint of its own
+            pid, written = worker.read_text().strip(), worker.stat().st_mtime_ns
+            if pid.isdigit() and started < written < checkpoint.stat().st_mtime_ns:
+                killed = int(pid)
+                os.kill(killed, signal.SIGKILL)
+        except (FileNotFoundError, ProcessLookupError):
+            pass
+        time.sleep(0.05)
     out, err = again.communicate(timeout=300)
+    assert killed is not None, f"the chunk finished before it could be killed: {err[-2000:]}"
     assert again.returncode == 0, err[-2000:]
-    _same_part(local_300 / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+    assert "eta_sweep: 1800 rows for 12 agents" in out
+    assert "1800/1800" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
+    _same_part(local_long / "eta_sweep", tmp_path / "ray" / "eta_sweep")
 
 
 def _ray_running() -> bool:
