@@ -19,7 +19,6 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from . import checks
 from .records import labels
@@ -28,6 +27,14 @@ __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iq
            "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
            "sign_flip_p", "holm", "paired_values", "paired_comparison", "censored_comparison", "greedy_convergence"]
 
+
+
+def _stats():
+    """scipy.stats, imported when a statistic is first asked for: it takes about a second to import,
+    which every `python -m msr_tutorial` command (and each Ray worker) would pay for nothing."""
+    from scipy import stats
+
+    return stats
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
     """Trailing success share: successes in the last `window` episodes / `window`. [E] → [E]."""
@@ -56,7 +63,7 @@ def iqm(values) -> float:
     """Interquartile mean: the mean of the middle 50 % (Agarwal et al. 2021), cutting
     ⌊n/4⌋ values at each end (`scipy.stats.trim_mean(v, 0.25)`); NaN when empty."""
     v = np.asarray(values, dtype=np.float64)
-    return float(stats.trim_mean(v, 0.25)) if v.size else float("nan")
+    return float(_stats().trim_mean(v, 0.25)) if v.size else float("nan")
 
 
 def _floats(values) -> np.ndarray:
@@ -78,6 +85,7 @@ def _percentile_ci(data: tuple, statistic, n_boot: int, level: float, seed: int,
         value = statistic(*data, axis=-1)
         return (float(value),) * 2 if np.ndim(value) == 0 else (value, value)
     batch = max(1, int(4e6 // max(1, data[0].size)))  # bounds memory: batch × data size values at a time
+    stats = _stats()
     with warnings.catch_warnings():  # NaN data gives a NaN CI; scipy warns of that as "degenerate"
         warnings.simplefilter("ignore", stats.DegenerateDataWarning)
         res = stats.bootstrap(data, statistic, n_resamples=n_boot, batch=batch, vectorized=True, paired=paired,
