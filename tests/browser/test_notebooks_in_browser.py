@@ -11,15 +11,15 @@ Screenshots (tests/browser/screenshots/):
   Train (quick mode: η = 2, 2 seeds, 200 episodes), `02_playground.png` the whole widget after;
   asserted: nothing trained before the press, the plot changes (the curves appear), the progress
   bar fills, the E_c table and the paired table appear, and the button is enabled again.
-- `00_doctor.png`: notebook 00's first code cell, `doctor.report()` (notebook 00 runs once for it,
-  the viewer and the exercise); asserted: all of its checks passed (one line per data/ folder:
+- `00_doctor.png`: notebook 00's first code cell, `doctor.report()` (notebook 00 runs once for it
+  and the exercise); asserted: all of its checks passed (one line per data/ folder:
   their number follows doctor.DATA_FILES) in the browser's kernel.
 - `00_exercise_solved.png`: exercise 00.1's check cell after the test typed an answer into the stub
   and ran both; asserted: before, "not written yet"; after, "✓ all … cases match" with the crash's x.
-- `00_viewer.png`: the inline rerun viewer of notebook 00; asserted (through the viewer's state,
-  see `test_00_doctor_viewer_and_an_exercise`): the file's blueprint, one recording, at its agent's first frame, paused.
 - `03_fig8.png`: notebook 03's saved Fig. 8 as it opens (with the saved paired table and verdict
-  asserted shown); `03_viewer.png`: its inline viewer after its replay cells ran, asserted as for 00.
+  asserted shown); `03_viewer.png`: its inline viewer after its replay cells ran; asserted (through
+  the viewer's state, see `test_03_saved_results_show_and_the_replay_plays`): the file's blueprint,
+  one recording, at its agent's first frame, paused.
 """
 
 from __future__ import annotations
@@ -393,32 +393,15 @@ def student_solves_an_exercise(p):
     check_cell.screenshot(path=str(SHOTS / "00_exercise_solved.png"))
 
 
-def test_00_doctor_viewer_and_an_exercise(page, lab):
-    """Notebook 00 in the browser (the cells of the three checks, `run_cells`): its first cell, the doctor,
-    passes every check; its inline rerun viewer shows data/recordings/maze_dqn_msr.rrd in the layout
-    saved with it (`record.make_blueprint`), as one recording; and a student solves exercise 00.1
-    in the editor.
-
-    How the viewer's assertion tells the file's layout from rerun's own: the test asks the viewer
-    itself, through rerun's web viewer API (`WebViewer.get_state`, `get_blueprint`: "the blueprint
-    of what is on screen"), which views and containers it shows. The file's blueprint has two tabs
-    named "rollouts (timeline: frame)" and "training (timeline: episode)" and five views with our
-    names ("reward: raw vs MSR", "Q(s, ·)", ...); rerun's automatic layout, which a lost blueprint
-    falls back to, has no such names (one unnamed grid container; views named after entity paths,
-    "…/charts/hit_rate") and a view per entity group.
-    Fails on the `show` of 2026-12-14 (the file sent as a message once the kernel heard "ready", the
-    size set after the widget's opening) in 7 of 13 runs on a loaded machine: the page had lost every
-    change and message after the widget's opening (the viewer at its minimum size, 200 px, on rerun's
-    welcome page, no file); see `record.show`. The `show` before it (re-logging the file through a
-    recording stream with `log_file_from_path`) failed this test in both runs tried: once on the
-    blueprint (the automatic grid, 10 views named after entity paths, no tab names), once, when that
-    load won the race for the blueprint, on the second, empty recording in the viewer's sources.
-    """
+def test_00_doctor_and_an_exercise(page, lab):
+    """Notebook 00 in the browser (the cells of the two checks, `run_cells`): its first cell, the doctor,
+    passes every check, and a student solves exercise 00.1 in the editor. Its inline viewer is not
+    loaded here: the same `show` plays 03's recording in JupyterLab (the larger file, 5.3 MB through
+    the widget's state, against 00's 0.5 MB) and 00's own on the course's website
+    (test_site_in_browser.py); each load compiles the viewer's 67 MB of wasm on this 2-core machine."""
     p = page.page
-    p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "00_start_here.ipynb")
-    run_cells(p, "00", ["report();", 'recording = data_path("recordings", "maze_dqn_msr.rrd")',
-                        "viewer = show(recording)", "from msr_tutorial.exercises import check",
+    run_cells(p, "00", ["report();", "from msr_tutorial.exercises import check",
                         'raise NotImplementedError("write saltation_x")', 'check("00.1", saltation_x)'])
     doctor = code_cell(p, "report();")  # the pre-flight checklist, the notebook's first code cell
     wait_for(lambda: shown_text(doctor, "checks passed", "FAIL"), "the doctor's output", timeout=90)
@@ -427,12 +410,6 @@ def test_00_doctor_viewer_and_an_exercise(page, lab):
     total = 4 + len(checklist.DATA_FILES) + 3  # python, platform, packages, kernel; data/; assets, widgets, repro
     assert f"all {total} checks passed" in doctor.inner_text(), doctor.inner_text()[-800:]
     doctor.screenshot(path=str(SHOTS / "00_doctor.png"), timeout=60_000)
-
-    state, blueprint = viewer_state(p, "00")
-    names = shows_the_files_layout(state, blueprint)
-    assert len(state["views"]) == 5, names
-    at_start(state["recordings"][0], ROOT / "data" / "recordings" / "maze_dqn_msr.rrd")
-
     student_solves_an_exercise(p)
     assert page.own_errors() == []
 
@@ -448,7 +425,24 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     """Notebook 03 as a student opens it: before anything runs, the saved Fig. 8, the paired table and
     the verdict show; then its replay cells run (`run_cells`) and the inline viewer shows
     data/recordings/lunar_dqn_msr.rrd in the layout saved with it, as one recording, at the shown
-    agent's first frame, paused."""
+    agent's first frame, paused.
+
+    How the viewer's assertion tells the file's layout from rerun's own: the test asks the viewer
+    itself, through rerun's web viewer API (`WebViewer.get_state`, `get_blueprint`: "the blueprint
+    of what is on screen"), which views and containers it shows. The file's blueprint has two tabs
+    named "rollouts (timeline: frame)" and "training (timeline: episode)" and five views with our
+    names ("reward: raw vs MSR", "Q(s, ·)", ...); rerun's automatic layout, which a lost blueprint
+    falls back to, has no such names (one unnamed grid container; views named after entity paths,
+    "…/charts/hit_rate") and a view per entity group.
+    Fails (on notebook 00, where this test was until 2026-12-23) on the `show` of 2026-12-14 (the file
+    sent as a message once the kernel heard "ready", the size set after the widget's opening) in 7 of 13
+    runs on a loaded machine: the page had lost every change and message after the widget's opening (the
+    viewer at its minimum size, 200 px, on rerun's welcome page, no file); see `record.show`. The `show`
+    before it (re-logging the file through a recording stream with `log_file_from_path`) failed this
+    test in both runs tried: once on the blueprint (the automatic grid, 10 views named after entity
+    paths, no tab names), once, when that load won the race for the blueprint, on the second, empty
+    recording in the viewer's sources.
+    """
     p = page.page
     p.route("**/widget.js", expose_viewers)
     open_notebook(p, lab, "03_lunar_lander.ipynb")

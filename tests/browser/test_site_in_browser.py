@@ -148,7 +148,8 @@ def test_the_static_eta_slider_moves(site, page):
 
 def test_the_recording_plays_in_the_page(site, page):
     """Lesson 00's recording in rerun's web viewer, loaded from the site itself (the wasm gzipped and
-    unpacked in the page): the file's own layout (its tab names and views), one recording, at the
+    unpacked in the page; this file's only browser test: JupyterLab's viewer test plays 03's): the
+    file's own layout (its tab names and its five views), one recording, at the
     shown agent's first greedy frame, paused; no outside request (the update check is answered in
     the page)."""
     _, url = site
@@ -168,7 +169,8 @@ def test_the_recording_plays_in_the_page(site, page):
     got = wait_for(lambda: (g := shown()) and g["state"]["recordings"][0].get("play_state") == "paused" and g,
                    "the viewer to pause at the start", timeout=90, every=2)
     state, blueprint = got["state"], json.dumps(got["blueprint"], ensure_ascii=False)
-    shows_the_files_layout(state, blueprint)
+    names = shows_the_files_layout(state, blueprint)
+    assert len(state["views"]) == 5, names
     at_start(state["recordings"][0], ROOT / "data" / "recordings" / "maze_dqn_msr.rrd")
     viewer.scroll_into_view_if_needed()
     viewer.screenshot(path=str(SHOTS / "site_00_viewer.png"))
