@@ -18,26 +18,20 @@ URL = "https://app.rerun.io/version/0.41.0/notebook/widget.js"
 
 
 @pytest.mark.slow
-def test_every_check_passes_here(monkeypatch):
-    monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
-    out = io.StringIO()
-    assert doctor.report(file=out) == 0
-    lines = out.getvalue().splitlines()
-    assert all(line.startswith("ok   ") for line in lines[:-1]), out.getvalue()
-    assert lines[-1] == f"all {len(lines) - 1} checks passed: this machine is ready for the notebooks"
-    names = [line[5:].split(":")[0].split(" (")[0] for line in lines[:-1]]
-    assert names == ["python", "platform", "packages", "kernel msr-tutorial", *[f"data/{f}" for f in doctor.DATA_FILES],
-                     "rerun viewer assets", "widgets front end", "reproducibility"]
-
-
-@pytest.mark.slow
-def test_the_command_line():
+def test_every_check_passes_here_and_a_failing_one_is_one_line():
+    """`python -m msr_tutorial doctor` in this venv: every check ok, in this order; then a failing check
+    (a viewer asset URL): exit status 1, its line, no traceback, also as a plain script (no package
+    import first)."""
     env = {k: v for k, v in os.environ.items() if k != "RERUN_NOTEBOOK_ASSET"}
     proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "doctor"], capture_output=True, text=True,
                           timeout=120, env=env, cwd=ROOT)
     assert proc.returncode == 0 and proc.stderr == "", proc.stdout + proc.stderr
-    assert len(proc.stdout.splitlines()) == 4 + len(doctor.DATA_FILES) + 3 + 1
-    # A failing check: exit status 1, its line, no traceback; also as a plain script (no package import first).
+    lines = proc.stdout.splitlines()
+    assert all(line.startswith("ok   ") for line in lines[:-1]), proc.stdout
+    assert lines[-1] == f"all {len(lines) - 1} checks passed: this machine is ready for the notebooks"
+    names = [line[5:].split(":")[0].split(" (")[0] for line in lines[:-1]]
+    assert names == ["python", "platform", "packages", "kernel msr-tutorial", *[f"data/{f}" for f in doctor.DATA_FILES],
+                     "rerun viewer assets", "widgets front end", "reproducibility"]
     proc = subprocess.run([sys.executable, str(ROOT / "msr_tutorial" / "doctor.py")], capture_output=True, text=True,
                           timeout=120, env={**env, "RERUN_NOTEBOOK_ASSET": URL}, cwd=ROOT)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
