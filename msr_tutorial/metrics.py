@@ -215,10 +215,19 @@ def sign_flip_p(differences) -> float:
         return float("nan")
     if d.size > 20:
         raise ValueError(f"differences must hold at most 20 values for an exact test, got {d.size}")
-    signs = 1 - 2 * ((np.arange(2 ** d.size)[:, None] >> np.arange(d.size)) & 1)  # [2^n, n] of ±1
-    means = np.abs(signs @ d) / d.size
+    # every assignment's sum: each sign assignment of the first half's values with each of the second's
+    # ([2^h] + [2^(n-h)] sums, added [2^h, 2^(n-h)]: 2^n sums without a [2^n, n] matrix of signs)
+    half = d.size // 2
+    sums = _signed_sums(d[:half])[:, None] + _signed_sums(d[half:])[None, :]
+    means = np.abs(sums.ravel()) / d.size
     observed = abs(d.mean())
     return float(np.mean(means >= observed - 1e-12 * max(1.0, observed)))
+
+
+def _signed_sums(values: np.ndarray) -> np.ndarray:
+    """[2^k] the sum of `values` [k] under each of the 2^k assignments of signs ±1."""
+    signs = 1.0 - 2.0 * ((np.arange(2 ** values.size)[:, None] >> np.arange(values.size)) & 1)
+    return signs @ values
 
 
 def holm(p_values) -> np.ndarray:

@@ -184,6 +184,23 @@ def _csv_text(df: pd.DataFrame) -> str:
     return pd.DataFrame(out, columns=list(df.columns)).to_csv(index=False, lineterminator="\n")
 
 
+_NOT_INTEGER_TEXT = re.compile(r"[^\d+\-\n]")
+
+
+def _integers(col: pd.Series) -> pd.Series | None:
+    """`col` as int64 when every value is `[+-]?\\d+` (what `_parse` accepts), else None (then
+    `_parse` finds the first bad value). One search over the joined text instead of a regex per
+    value (a fifth of the time to read a table): with nothing but digits and signs in it, `int()`
+    accepts exactly those values (no space, no `_`, one sign at the start)."""
+    values = col.to_numpy()
+    try:
+        if _NOT_INTEGER_TEXT.search("\n".join(values)):
+            return None
+        return pd.Series(values.astype(np.int64), index=col.index)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def _parse(col: pd.Series, typ, name: str, path: Path) -> pd.Series:
     """One column of file text as `typ`; a ValueError naming the file, row and column on bad text."""
     def bad(ok: np.ndarray, expected: str):
@@ -198,6 +215,9 @@ def _parse(col: pd.Series, typ, name: str, path: Path) -> pd.Series:
             raise bad(parsed.notna().to_numpy(), "0 or 1")
         return parsed.astype("bool")
     if typ is int:
+        fast = _integers(col)
+        if fast is not None:
+            return fast
         ok = col.str.fullmatch(r"[+-]?\d+").to_numpy(dtype=bool)
         if not ok.all():
             raise bad(ok, "an integer")
