@@ -44,6 +44,39 @@ def _same_part(a: Path, b: Path):
         assert all(np.array_equal(x, y) for x, y in zip(qa.q_network.agent_params(0), qb.q_network.agent_params(0)))
 
 
+# The bad arguments come first in this file, so first among the Ray tests (one worker runs them in this order):
+# `--address auto` must find no cluster on this machine, and an earlier test's may take a while to go away
+# (once, under load, one was still there 60 s after the interrupted study's test).
+def _ray_running() -> bool:
+    """Whether a Ray cluster runs on this machine (its GCS server process; a zombie left by an
+    ended cluster, which a container's init may be slow to reap, does not count)."""
+    import psutil
+
+    return any("gcs_server" in (p.info["name"] or "") and p.info["status"] != psutil.STATUS_ZOMBIE
+               for p in psutil.process_iter(["name", "status"]))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
+    (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
+    (["--address", "auto"], "--address auto: Could not find any running Ray instance"),
+    (["--chunk-seeds", "0"], "chunk_seeds must be"),
+])
+def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
+    if args == ["--address", "auto"]:  # `auto` finds any cluster on this machine (Ray scans the processes)
+        deadline = time.monotonic() + 60  # an earlier test's cluster may still be shutting down
+        while _ray_running() and time.monotonic() < deadline:
+            time.sleep(1)
+        if _ray_running():
+            pytest.skip("a Ray cluster runs on this machine, so --address auto finds it")
+    env = {**os.environ, "RAY_ADDRESS": ""}
+    run = _cli("study", "maze", "--seeds", "0", "--episodes", "2", "--engine", "ray", *args,
+               "--out", str(tmp_path / "out"), env=env)
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 2 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "out" / "eta_sweep").exists()
+
+
 @pytest.mark.ray
 @pytest.mark.slow
 def test_maze_study_on_ray_equals_the_local_run(tmp_path, monkeypatch):
@@ -114,36 +147,6 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
     assert "eta_sweep: 1800 rows for 12 agents" in out
     assert "1800/1800" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
     _same_part(local_long / "eta_sweep", tmp_path / "ray" / "eta_sweep")
-
-
-def _ray_running() -> bool:
-    """Whether a Ray cluster runs on this machine (its GCS server process; a zombie left by an
-    ended cluster, which a container's init may be slow to reap, does not count)."""
-    import psutil
-
-    return any("gcs_server" in (p.info["name"] or "") and p.info["status"] != psutil.STATUS_ZOMBIE
-               for p in psutil.process_iter(["name", "status"]))
-
-
-@pytest.mark.parametrize("args, message", [
-    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
-    (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
-    (["--address", "auto"], "--address auto: Could not find any running Ray instance"),
-    (["--chunk-seeds", "0"], "chunk_seeds must be"),
-])
-def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
-    if args == ["--address", "auto"]:  # `auto` finds any cluster on this machine (Ray scans the processes)
-        deadline = time.monotonic() + 60  # an earlier test's cluster may still be shutting down
-        while _ray_running() and time.monotonic() < deadline:
-            time.sleep(1)
-        if _ray_running():
-            pytest.skip("a Ray cluster runs on this machine, so --address auto finds it")
-    env = {**os.environ, "RAY_ADDRESS": ""}
-    run = _cli("study", "maze", "--seeds", "0", "--episodes", "2", "--engine", "ray", *args,
-               "--out", str(tmp_path / "out"), env=env)
-    out, err = run.communicate(timeout=120)
-    assert run.returncode == 2 and message in err and "Traceback" not in err, err
-    assert not (tmp_path / "out" / "eta_sweep").exists()
 
 
 def test_ray_options_need_the_ray_engine(tmp_path):
