@@ -77,25 +77,6 @@ def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
     assert not (tmp_path / "out" / "eta_sweep").exists()
 
 
-@pytest.mark.ray
-@pytest.mark.slow
-def test_maze_study_on_ray_equals_the_local_run(tmp_path, monkeypatch):
-    local = study.run_study("maze", tmp_path / "local", progress=False, **SMALL)
-    on_ray = cluster.run_study_ray("maze", tmp_path / "ray", progress=False, chunk_seeds=1, **SMALL)
-    assert on_ray["eta_sweep"].equals(local["eta_sweep"])
-    _same_part(tmp_path / "local" / "eta_sweep", tmp_path / "ray" / "eta_sweep")
-    assert not (tmp_path / "ray" / cluster.CHUNKS).exists()  # merged, then the chunks are removed
-    assert sorted(p.name for p in (tmp_path / "ray" / "eta_sweep").iterdir()) == sorted(
-        p.name for p in (tmp_path / "local" / "eta_sweep").iterdir())
-
-    def no_ray():
-        raise AssertionError("a finished study must not start Ray")
-
-    monkeypatch.setattr(cluster, "_ray", no_ray)
-    again = cluster.run_study_ray("maze", tmp_path / "ray", progress=False, chunk_seeds=1, **SMALL)
-    assert again["eta_sweep"].equals(local["eta_sweep"])
-
-
 def test_chunks_split_the_seeds_in_order():
     assert cluster.chunks_of(range(5), 2) == [(0, 1), (2, 3), (4,)]
     assert cluster.chunks_of((3, 1), 5) == [(3, 1)]
@@ -109,13 +90,16 @@ def _cli(*args, **kw):
 @pytest.mark.ray
 @pytest.mark.slow
 def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path, local_long):
-    """Two failures in one study (each Ray driver costs ~25 s to start, so they share one):
+    """A study on Ray, two failures in it, and the result:
     1. SIGTERM to the driver after one chunk has checkpointed: the line says how to go on (exit 143),
        and nothing is merged from the unfinished study.
     2. The same command again skips what is done and resumes the rest; there the interrupted chunk
        (seed 1's) is killed (SIGKILL to its Ray worker) after a checkpoint it wrote in this run: Ray
        runs the task again and it resumes from that checkpoint.
-    The merged part equals the local run, and one progress bar counted every chunk's episodes."""
+    The merged part equals the local run (its tables byte for byte, its models' weights, its file names),
+    the chunks are removed once merged, one progress bar counted every chunk's episodes, and the same
+    command once more, on the finished study, does not start Ray. (One test for all of it: each Ray
+    driver takes ~25 s to start alone and 2-4 times as long beside the other tests.)"""
     args = ["study", "maze", *LONG, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray")]
     chunks = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep"
     run = _cli(*args, "--no-progress")
@@ -147,6 +131,13 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
     assert "eta_sweep: 1800 rows for 12 agents" in out
     assert "1800/1800" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
     _same_part(local_long / "eta_sweep", tmp_path / "ray" / "eta_sweep")
+    assert not (tmp_path / "ray" / cluster.CHUNKS).exists()  # merged, then the chunks are removed
+    assert sorted(p.name for p in (tmp_path / "ray" / "eta_sweep").iterdir()) == sorted(
+        p.name for p in (local_long / "eta_sweep").iterdir())
+    # finished: read back, not run. Ray would take RAY_ADDRESS (nothing answers there) and fail if it started.
+    third = _cli(*args, "--no-progress", env={**os.environ, "RAY_ADDRESS": "127.0.0.1:1"})
+    out, err = third.communicate(timeout=120)
+    assert third.returncode == 0 and "eta_sweep: 1800 rows for 12 agents" in out, err[-2000:]
 
 
 def test_ray_options_need_the_ray_engine(tmp_path):
