@@ -32,6 +32,25 @@ def local_long(tmp_path):
     return out
 
 
+LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
+
+
+def listening(pid: int) -> tuple[list, set]:
+    """([(process name, address)] of every listening TCP socket of process `pid` and its descendants,
+    {their pids}); a process that ends meanwhile is left out."""
+    import psutil
+
+    root = psutil.Process(pid)
+    sockets, pids = [], set()
+    for p in [root, *root.children(recursive=True)]:
+        try:
+            sockets += [(p.name(), c.laddr) for c in p.net_connections("tcp") if c.status == psutil.CONN_LISTEN]
+            pids.add(p.pid)
+        except psutil.NoSuchProcess:
+            pass
+    return sockets, pids
+
+
 def _same_part(a: Path, b: Path):
     """Two part folders hold the same results: tables byte for byte, models with the same weights."""
     for name in ("records.csv.gz", "greedy_eval.csv.gz"):
@@ -97,8 +116,9 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
        (seed 1's) is killed (SIGKILL to its Ray worker) after a checkpoint it wrote in this run: Ray
        runs the task again and it resumes from that checkpoint.
     The merged part equals the local run (its tables byte for byte, its models' weights, its file names),
-    the chunks are removed once merged, one progress bar counted every chunk's episodes, and the same
-    command once more, on the finished study, does not start Ray. (One test for all of it: each Ray
+    the chunks are removed once merged, one progress bar counted every chunk's episodes, the local Ray
+    instance listened on the loopback address only, and the same command once more, on the finished
+    study, does not start Ray. (One test for all of it: each Ray
     driver takes ~25 s to start alone and 2-4 times as long beside the other tests.)"""
     args = ["study", "maze", *LONG, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray")]
     chunks = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep"
@@ -121,6 +141,7 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
             pid, written = worker.read_text().strip(), worker.stat().st_mtime_ns
             if pid.isdigit() and started < written < checkpoint.stat().st_mtime_ns:
                 killed = int(pid)
+                sockets, ours = listening(again.pid)  # while Ray runs: where its processes listen
                 os.kill(killed, signal.SIGKILL)
         except (FileNotFoundError, ProcessLookupError):
             pass
@@ -128,6 +149,10 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
     out, err = again.communicate(timeout=300)
     assert killed is not None, f"the chunk finished before it could be killed: {err[-2000:]}"
     assert again.returncode == 0, err[-2000:]
+    # the local instance `study --engine ray` started listens on the loopback address only: every listening
+    # TCP socket of the driver and of Ray's processes (gcs_server, raylet, agents, the workers)
+    assert {"gcs_server", "raylet"} <= {name for name, _ in sockets} and killed in ours, sockets
+    assert [s for s in sockets if s[1].ip not in LOOPBACK] == [], sockets
     assert "eta_sweep: 1800 rows for 12 agents" in out
     assert "1800/1800" in err and err.count("maze on Ray") >= 1  # one bar over all chunks' episodes
     _same_part(local_long / "eta_sweep", tmp_path / "ray" / "eta_sweep")

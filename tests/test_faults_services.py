@@ -1,5 +1,6 @@
 """Reliability of the services the package starts: `replay --web`'s viewer (its ports), the local
-Ray instance (where it listens) and a rerun after a killed Ray driver (what it says it found)."""
+Ray instance (that it joins a cluster with Ray's own addresses; where it listens: tests/test_cluster.py)
+and a rerun after a killed Ray driver (what it says it found)."""
 
 from __future__ import annotations
 
@@ -156,34 +157,8 @@ def test_the_real_viewer_serves_the_address_it_prints():
     assert run.returncode == 143
 
 
-# 6. a local Ray instance listens on this machine only ------------------------------------------------------
-
-LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
-
-
-@pytest.mark.ray
-@pytest.mark.slow
-def test_a_local_ray_instance_listens_on_127_0_0_1_only():
-    """Started as `study --engine ray` starts it (no --address): every listening TCP socket of the driver
-    and of Ray's processes (gcs_server, raylet, agents, workers) is on the loopback address."""
-    psutil = pytest.importorskip("psutil")
-    ray = pytest.importorskip("ray")
-    from msr_tutorial import cluster
-
-    if ray.is_initialized():
-        pytest.skip("Ray is already running in this process")
-    cluster._init_ray(ray, None, runtime_env={"env_vars": {}})
-    try:
-        pid = ray.remote(lambda: os.getpid())  # a lambda travels by value: the workers cannot import tests
-        workers = ray.get([pid.remote() for _ in range(2)])
-        ours = [psutil.Process(), *psutil.Process().children(recursive=True)]
-        sockets = [(p.name(), c.laddr) for p in ours for c in p.net_connections("tcp")
-                   if c.status == psutil.CONN_LISTEN]
-    finally:
-        ray.shutdown()
-    names = {name for name, _ in sockets}
-    assert {"gcs_server", "raylet"} <= names and set(workers) <= {p.pid for p in ours}, sockets
-    assert [s for s in sockets if s[1].ip not in LOOPBACK] == [], sockets
+# 6. a local Ray instance listens on this machine only: tests/test_cluster.py (its study test looks at the
+# sockets of the study's Ray processes while they run)
 
 
 @pytest.mark.ray
