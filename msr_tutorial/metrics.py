@@ -28,13 +28,13 @@ __all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iq
            "sign_flip_p", "holm", "paired_values", "paired_comparison", "censored_comparison", "greedy_convergence"]
 
 
-
 def _stats():
     """scipy.stats, imported when a statistic is first asked for: it takes about a second to import,
     which every `python -m msr_tutorial` command (and each Ray worker) would pay for nothing."""
     from scipy import stats
 
     return stats
+
 
 def hit_rate(success, window: int = 100) -> np.ndarray:
     """Trailing success share: successes in the last `window` episodes / `window`. [E] → [E]."""

@@ -190,7 +190,7 @@ _NOT_INTEGER_TEXT = re.compile(r"[^\d+\-\n]")
 def _integers(col: pd.Series) -> pd.Series | None:
     """`col` as int64 when every value is `[+-]?\\d+` (what `_parse` accepts), else None (then
     `_parse` finds the first bad value). One search over the joined text instead of a regex per
-    value (a fifth of the time to read a table): with nothing but digits and signs in it, `int()`
+    value (a third of the time to read a table): with nothing but digits and signs in it, `int()`
     accepts exactly those values (no space, no `_`, one sign at the start)."""
     values = col.to_numpy()
     try:

@@ -19,16 +19,19 @@ pytestmark = [pytest.mark.slow, pytest.mark.ray]  # ../conftest.py: the tiers (o
 SMALL = dict(seeds=(0, 1), episodes=20, eval_episodes=3)  # the maze study (6 settings) on 2 seeds
 
 
-LONG = ["--seeds", "0-1", "--episodes", "150", "--eval-episodes", "3", "--checkpoint-every", "300"]
+LONG = dict(seeds=(0, 1), episodes=150, eval_episodes=3, checkpoint_every=300)
 """The study that gets interrupted: long enough that a chunk checkpoints (every 300 steps) well before it
 ends (its agents' 150 episodes take about 2,150 steps)."""
+LONG_ARGS = ["--seeds", f"{LONG['seeds'][0]}-{LONG['seeds'][-1]}", "--episodes", str(LONG["episodes"]),
+             "--eval-episodes", str(LONG["eval_episodes"]), "--checkpoint-every", str(LONG["checkpoint_every"])]
+"""LONG on the command line."""
 
 
 @pytest.fixture
 def local_long(tmp_path):
     """The local run of LONG that the interrupted Ray study must end with."""
     out = tmp_path / "local"
-    study.run_study("maze", out, progress=False, seeds=(0, 1), episodes=150, eval_episodes=3, checkpoint_every=300)
+    study.run_study("maze", out, progress=False, **LONG)
     return out
 
 
@@ -118,9 +121,9 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
     The merged part equals the local run (its tables byte for byte, its models' weights, its file names),
     the chunks are removed once merged, one progress bar counted every chunk's episodes, the local Ray
     instance listened on the loopback address only, and the same command once more, on the finished
-    study, does not start Ray. (One test for all of it: each Ray
-    driver takes ~25 s to start alone and 2-4 times as long beside the other tests.)"""
-    args = ["study", "maze", *LONG, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray")]
+    study, does not start Ray. (One test for all of it: each Ray driver takes ~25 s to start alone and
+    2-4 times as long beside the other tests.)"""
+    args = ["study", "maze", *LONG_ARGS, "--engine", "ray", "--chunk-seeds", "1", "--out", str(tmp_path / "ray")]
     chunks = tmp_path / "ray" / cluster.CHUNKS / "eta_sweep"
     run = _cli(*args, "--no-progress")
     deadline = time.monotonic() + 240

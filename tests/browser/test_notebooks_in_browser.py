@@ -430,7 +430,7 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     How the viewer's assertion tells the file's layout from rerun's own: the test asks the viewer
     itself, through rerun's web viewer API (`WebViewer.get_state`, `get_blueprint`: "the blueprint
     of what is on screen"), which views and containers it shows. The file's blueprint has two tabs
-    named "rollouts (timeline: frame)" and "training (timeline: episode)" and five views with our
+    named "rollouts (timeline: frame)" and "training (timeline: episode)" and views with our
     names ("reward: raw vs MSR", "Q(s, ·)", ...); rerun's automatic layout, which a lost blueprint
     falls back to, has no such names (one unnamed grid container; views named after entity paths,
     "…/charts/hit_rate") and a view per entity group.
