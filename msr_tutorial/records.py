@@ -184,17 +184,19 @@ def _csv_text(df: pd.DataFrame) -> str:
     return pd.DataFrame(out, columns=list(df.columns)).to_csv(index=False, lineterminator="\n")
 
 
-_NOT_INTEGER_TEXT = re.compile(r"[^\d+\-\n]")
+_INTEGER_BYTES = b"0123456789+-\n"
 
 
 def _integers(col: pd.Series) -> pd.Series | None:
     """`col` as int64 when every value is `[+-]?\\d+` (what `_parse` accepts), else None (then
-    `_parse` finds the first bad value). One search over the joined text instead of a regex per
-    value (a third of the time to read a table): with nothing but digits and signs in it, `int()`
-    accepts exactly those values (no space, no `_`, one sign at the start)."""
+    `_parse` finds the first bad value). One pass over the joined text's bytes (`bytes.translate`
+    deletes the allowed ones) instead of a regex per value (a third of the time to read a table):
+    with nothing but ASCII digits and signs in it, `int()` accepts exactly those values (no space,
+    no `_`, one sign at the start)."""
     values = col.to_numpy()
     try:
-        if _NOT_INTEGER_TEXT.search("\n".join(values)):
+        text = "\n".join(values)
+        if not text.isascii() or text.encode().translate(None, _INTEGER_BYTES):
             return None
         return pd.Series(values.astype(np.int64), index=col.index)
     except (TypeError, ValueError, OverflowError):
@@ -252,6 +254,13 @@ def read_table(path: str | os.PathLike, columns: Mapping, what: str = "record ta
         raise ValueError(f"{path} is not a text CSV{hint}") from None
     if not text.strip():
         raise ValueError(f"{path} is empty, not the expected {what}")
+    table = _typed_read(data, text, columns)
+    return table if table is not None else _checked_read(text, columns, path, what)
+
+
+def _checked_read(text: str, columns: Mapping, path: Path, what: str) -> pd.DataFrame:
+    """The table in `text` with every field parsed from its text by `_parse`; a ValueError naming
+    `path`, the row and the column at the first thing wrong."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)  # a long row: an error, not lost data
@@ -271,6 +280,54 @@ def read_table(path: str | os.PathLike, columns: Mapping, what: str = "record ta
         k, j = np.argwhere(empty)[0]
         raise ValueError(f"{path}: data row {k + 1} has no value for {header[j]!r} (a short or damaged row)")
     return pd.DataFrame({c: _parse(raw[c], typ, c, path) for c, typ in columns.items()})
+
+
+_PLAIN_BYTES = bytes(range(ord("A"), ord("Z") + 1)) + bytes(range(ord("a"), ord("z") + 1)) + b"0123456789_.+-,\n"
+"""What `write_table` writes into a record table: ASCII names, numbers, commas, line ends. A table
+with any other byte is read by the checking path only."""
+
+
+def _typed_read(data: bytes, text: str, columns: Mapping) -> pd.DataFrame | None:
+    """The table in `text` (`data` decoded) read with its float columns parsed by pandas' C reader, or None where
+    this path cannot promise `_checked_read`'s result (which then reads it, and names what is wrong).
+
+    It reads only tables as `write_table` writes them: ASCII names, numbers, commas and "\\n" (no
+    space, quote or other character: `_PLAIN_BYTES`), the header `columns`, as many fields in every
+    row as in the header, every line ended. A float field is then "", "nan" (NaN: what `float`
+    gives for "nan", and "" as `_checked_read` reads it) or text that pandas' converter parses or
+    refuses; where it parses it, it is `float(text)`, bit for bit (both round correctly:
+    tests/test_records.py compares them on the committed tables and on random texts, subnormals and
+    halfway cases among them); text it refuses (e.g. "1_0", "NaN", which `float` reads) sends the
+    table to `_checked_read`. Every other column is read as text and parsed by `_parse`, as there.
+    Two and a half times faster than `_checked_read` on a UAV part (most of the time went in
+    turning float text into floats one value at a time)."""
+    if not text.endswith("\n") or data.translate(None, _PLAIN_BYTES):
+        return None
+    header, names = text[:text.index("\n")].split(","), list(columns)
+    if header != names or text.count(",") != (len(names) - 1) * text.count("\n"):
+        return None
+    floats = [c for c, typ in columns.items() if typ is float]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            raw = pd.read_csv(io.StringIO(text), dtype={c: np.float64 if c in floats else object for c in names},
+                              keep_default_na=False, na_values={c: ["", "nan"] for c in floats}, index_col=False)
+    except (ValueError, TypeError, pd.errors.ParserError, pd.errors.ParserWarning):
+        return None
+    if list(raw.columns) != names or any(raw[c].dtype != np.float64 for c in floats):
+        return None
+    out = {}
+    for c, typ in columns.items():
+        if typ is float:
+            out[c] = raw[c]
+            continue
+        if typ is str and (raw[c] == "").any():  # a missing value (in the others `_parse` refuses it)
+            return None
+        try:
+            out[c] = _parse(raw[c], typ, c, Path())
+        except ValueError:
+            return None
+    return pd.DataFrame(out)
 
 
 def write_records(path: str | os.PathLike, table) -> None:

@@ -10,10 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import CELL_TIMES_COLUMNS
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from msr_tutorial.evaluate import EVAL_COLUMNS, EVALS_COLUMNS, eval_summary, read_eval, write_eval
 from msr_tutorial.records import (
     COLUMNS,
+    _checked_read,
+    _typed_read,
     frame,
     group_label,
     labels,
@@ -75,6 +79,103 @@ def test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes(path, t
         for j, (c, typ) in enumerate(columns.items()):
             expected = [typ(r[j]) if typ is not bool else r[j] == "1" for r in rows]
             np.testing.assert_array_equal(table[c], np.array(expected), err_msg=f"{path} {c}")
+
+
+def read_both(text: str, columns) -> tuple:
+    """(`_typed_read`'s table or None, `_checked_read`'s table or None where it raises); wherever the
+    typed read gives a table, the checked read gives the same, bit for bit (NaN's bits too)."""
+    typed = _typed_read(text.encode(), text, columns)
+    try:
+        checked = _checked_read(text, columns, Path("t.csv"), "table")
+    except ValueError:
+        checked = None
+    if typed is not None:
+        assert checked is not None, f"the typed read took a table the checked read refuses:\n{text}"
+        pd.testing.assert_frame_equal(typed, checked, check_exact=True)
+        for c in columns:
+            if typed[c].dtype == np.float64:
+                assert (typed[c].to_numpy().view(np.int64) == checked[c].to_numpy().view(np.int64)).all(), (c, text)
+    return typed, checked
+
+
+def test_the_committed_tables_of_each_kind_take_the_typed_read():
+    """The reading path that parses floats in pandas' C reader is the one data/'s tables take (their
+    values are checked in test_every_committed_table_reads_back_and_rewrites_to_the_same_bytes)."""
+    for path in [ROOT / "data/uav_study/short/dqn/records.csv.gz", ROOT / "data/uav_study/short/dqn/evals.csv.gz",
+                 ROOT / "data/uav_study/short/dqn/greedy_eval.csv.gz", ROOT / "data/maze_eta_sweep/records.csv",
+                 ROOT / "data/uav_study/epsilon_bound.csv"]:
+        typed, checked = read_both(text_of(path), schema(path))
+        assert typed is not None, path
+
+
+SMALL = {"name": str, "n": int, "ok": bool, "x": float, "y": float}
+
+
+def _halfway(x: float) -> str:
+    """The exact decimal halfway between `x` and the next float up: `float` rounds it to even."""
+    from decimal import Decimal
+
+    return str((Decimal(x) + Decimal(np.nextafter(x, np.inf))) / 2)
+
+
+GOOD_FLOAT = st.one_of(st.floats().map(repr), st.floats(min_value=0.0, max_value=1e308).map(_halfway),
+                       st.from_regex(r"[+-]?[0-9]{1,20}(\.[0-9]{0,30})?([eE][+-]?[0-9]{1,3})?", fullmatch=True))
+ODD_FLOAT = st.one_of(
+    st.from_regex(r"[+-]?\d{0,3}(\.\d{0,3})?([eE][+-]?\d{0,3})?", fullmatch=True),
+    st.sampled_from(["NaN", "-nan", "+nan", "inf", "-Infinity", "INF", "1_0", "", " 1.5", "1.5 ", "0x1p3", "\u0663",
+                     "nan(1)", "1e999", "-1e-999", "4.9e-324", "2.4703282292062328e-324", ".5", "5.", "-0"]))
+GOOD_FIELDS = {"name": st.from_regex(r"[A-Za-z0-9_]{1,8}", fullmatch=True),
+               "n": st.integers(-2**63, 2**63 - 1).map(str), "ok": st.sampled_from(["0", "1", "True", "False"]),
+               "x": GOOD_FLOAT, "y": GOOD_FLOAT}
+ODD_FIELDS = {"name": st.sampled_from(["", "a b", 'x"y', "é", "a,b"]),
+              "n": st.one_of(st.integers(-2**64, 2**64).map(str), st.sampled_from(
+                  ["+5", "-0", "007", "1.0", "1e3", " 5", "5 ", "", "1_0", "\u0663", "+", "--1"])),
+              "ok": st.sampled_from(["2", "", "yes", " 1", "true"]), "x": ODD_FLOAT, "y": ODD_FLOAT}
+
+
+@st.composite
+def rows(draw):
+    """(clean, up to six rows of `SMALL`'s fields): in half the texts (clean) every field is as
+    `write_table` writes it or a valid number of another spelling (long, halfway), in the others any
+    field may be odd."""
+    clean = draw(st.booleans())
+    field = {c: GOOD_FIELDS[c] if clean else st.one_of(GOOD_FIELDS[c], ODD_FIELDS[c]) for c in SMALL}
+    return clean, [",".join(draw(field[c]) for c in SMALL) for _ in range(draw(st.integers(0, 6)))]
+
+
+@settings(max_examples=400, deadline=None)
+@given(drawn=rows(), damage=st.sampled_from(["", "no newline", "short row", "long row", "blank line"]))
+def test_the_typed_read_gives_the_checked_reads_table_or_leaves_it_to_it(drawn, damage):
+    """On random texts (floats' reprs, exact halfway decimals, long and odd numbers, NaN and inf
+    spelled as `float` and pandas read them or not, spaces, non-ASCII digits, missing and extra
+    fields): where `_typed_read` gives a table it is `_checked_read`'s, bit for bit; where the
+    checked read refuses a text, the typed read leaves it to it (read_both); and it reads every clean,
+    whole text itself."""
+    clean, rows = drawn
+    lines = ["name,n,ok,x,y", *rows]
+    if damage == "short row" and rows:
+        lines[1] = lines[1].rsplit(",", 1)[0]
+    elif damage == "long row" and rows:
+        lines[-1] += ",7"
+    elif damage == "blank line":
+        lines.insert(1, "")
+    text = "\n".join(lines) + ("" if damage == "no newline" else "\n")
+    typed, _ = read_both(text, SMALL)
+    assert typed is not None or not clean or damage, text
+
+
+def test_the_typed_read_on_texts_where_float_and_pandas_differ():
+    """Texts `float` reads and pandas' converter does not (or reads otherwise): left to the checked
+    read, which gives `float`'s values; and the plain ones through the typed read."""
+    for x in ["1_0", "NaN", "-nan", " 1.5", "\u0663"]:
+        typed, checked = read_both(f"name,n,ok,x,y\na,1,0,{x},2.5\n", SMALL)
+        assert typed is None and checked is not None, x
+        assert np.array_equal(checked["x"], [float(x)], equal_nan=True)
+    for n in ["1.0", "1e3", " 5"]:  # pandas reads these as integers; `_parse` refuses them
+        assert read_both(f"name,n,ok,x,y\na,{n},0,1.5,2.5\n", SMALL) == (None, None), n
+    typed, _ = read_both("name,n,ok,x,y\na,-3,1,nan,\nb,+4,True,-0.0,1e-320\n", SMALL)
+    assert typed is not None and typed["n"].tolist() == [-3, 4] and typed["ok"].tolist() == [True, True]
+    assert np.signbit(typed["x"][1]) and typed["y"][1] == 1e-320 and typed[["x", "y"]].iloc[0].isna().all()
 
 
 def test_text_that_needs_quotes_is_written_as_pandas_writes_it(tmp_path):
