@@ -299,7 +299,7 @@ def _typed_read(data: bytes, text: str, columns: Mapping) -> pd.DataFrame | None
     tests/test_records.py compares them on the committed tables and on random texts, subnormals and
     halfway cases among them); text it refuses (e.g. "1_0", "NaN", which `float` reads) sends the
     table to `_checked_read`. Every other column is read as text and parsed by `_parse`, as there.
-    Two and a half times faster than `_checked_read` on a UAV part (most of the time went in
+    2.2 times as fast as `_checked_read` on a UAV part, 0.27 s instead of 0.6 (most of the time went in
     turning float text into floats one value at a time)."""
     if not text.endswith("\n") or data.translate(None, _PLAIN_BYTES):
         return None
