@@ -171,12 +171,14 @@ def _csv_text(df: pd.DataFrame) -> str:
         if col.dtype.kind == "b":
             fields.append(np.where(col.to_numpy(), "1", "0").tolist())
         elif col.dtype.kind == "f":
-            fields.append([repr(v) for v in col.tolist()])
+            fields.append(list(map(repr, col.tolist())))
         elif col.dtype.kind in "iu":
-            fields.append([str(v) for v in col.tolist()])
+            fields.append(list(map(str, col.tolist())))
         else:
             values = col.tolist()
-            plain = plain and all(type(v) is str and v and not _NEEDS_QUOTES.search(v) for v in values)
+            distinct = set(values) if all(type(v) is str for v in values) else None  # a few names, many rows
+            plain = (plain and distinct is not None and "" not in distinct
+                     and not _NEEDS_QUOTES.search("".join(distinct)))
             fields.append(values)
     if plain:
         return ",".join(map(str, df.columns)) + "\n" + "".join([",".join(row) + "\n" for row in zip(*fields)])

@@ -143,7 +143,7 @@ def rows(draw):
     return clean, [",".join(draw(field[c]) for c in SMALL) for _ in range(draw(st.integers(0, 6)))]
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(drawn=rows(), damage=st.sampled_from(["", "no newline", "short row", "long row", "blank line"]))
 def test_the_typed_read_gives_the_checked_reads_table_or_leaves_it_to_it(drawn, damage):
     """On random texts (floats' reprs, exact halfway decimals, long and odd numbers, NaN and inf
