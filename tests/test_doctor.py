@@ -41,11 +41,17 @@ def test_every_check_passes_here_and_a_failing_one_is_one_line():
     assert proc.stdout.splitlines()[-1] == f"1 of {total} checks failed: rerun viewer assets"
 
 
-def test_report_exits_1_when_a_check_fails():
+def test_report_exits_1_when_a_check_fails(monkeypatch):
+    """A kernel that is not registered fails its check; `report` prints its line and the summary and
+    returns 1 (the whole checklist with a failing check, from the command line: the test above)."""
+    check = doctor.check_kernel("no-such-kernel-msr")
+    assert not check.ok and check.line().startswith("FAIL kernel no-such-kernel-msr: not registered"), check.line()
+    monkeypatch.setattr(doctor, "checks", lambda root, kernel: [doctor.check_python(), doctor.check_kernel(kernel)])
     out = io.StringIO()
     assert doctor.report(kernel="no-such-kernel-msr", file=out) == 1
-    assert "FAIL kernel no-such-kernel-msr: not registered" in out.getvalue()
-    assert out.getvalue().splitlines()[-1].endswith("checks failed: kernel no-such-kernel-msr")
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("ok   python") and lines[1] == check.line(), lines
+    assert lines[-1] == "1 of 2 checks failed: kernel no-such-kernel-msr"
 
 
 def test_another_python_fails(monkeypatch):
