@@ -289,20 +289,34 @@ _PLAIN_BYTES = bytes(range(ord("A"), ord("Z") + 1)) + bytes(range(ord("a"), ord(
 with any other byte is read by the checking path only."""
 
 
+def _pandas_before(version: tuple[int, int]) -> bool:
+    try:
+        return tuple(int(x) for x in pd.__version__.split(".")[:2]) < version
+    except ValueError:
+        return True
+
+
+_FLOAT_PARSER = {"float_precision": "round_trip"} if _pandas_before((3, 1)) else {}
+"""pandas' float converter for `_typed_read`: from pandas 3.1 one correctly rounding converter for
+every `float_precision` (the argument is deprecated); before it, "round_trip" (Python's own
+`PyOS_string_to_double`, what `float` calls), as the default one may be an ulp off."""
+
+
 def _typed_read(data: bytes, text: str, columns: Mapping) -> pd.DataFrame | None:
-    """The table in `text` (`data` decoded) read with its float columns parsed by pandas' C reader, or None where
-    this path cannot promise `_checked_read`'s result (which then reads it, and names what is wrong).
+    """The table in `text` (`data` decoded) with its float columns parsed by pandas' C reader, or
+    None where this path cannot promise `_checked_read`'s result (which then reads it, and names
+    what is wrong).
 
     It reads only tables as `write_table` writes them: ASCII names, numbers, commas and "\\n" (no
     space, quote or other character: `_PLAIN_BYTES`), the header `columns`, as many fields in every
     row as in the header, every line ended. A float field is then "", "nan" (NaN: what `float`
     gives for "nan", and "" as `_checked_read` reads it) or text that pandas' converter parses or
     refuses; where it parses it, it is `float(text)`, bit for bit (both round correctly:
-    tests/test_records.py compares them on the committed tables and on random texts, subnormals and
-    halfway cases among them); text it refuses (e.g. "1_0", "NaN", which `float` reads) sends the
-    table to `_checked_read`. Every other column is read as text and parsed by `_parse`, as there.
-    2.2 times as fast as `_checked_read` on a UAV part, 0.27 s instead of 0.6 (most of the time went in
-    turning float text into floats one value at a time)."""
+    tests/test_records.py compares them on random texts, halfway cases and subnormals among them,
+    and every committed table rewrites to its own bytes); text it refuses (e.g. "1_0", "NaN", which
+    `float` reads) sends the table to `_checked_read`. Every other column is read as text and
+    parsed by `_parse`, as there. 2.2 times as fast as `_checked_read` on a UAV part (0.27 s
+    instead of 0.6: most of that went in turning float text into floats one value at a time)."""
     if not text.endswith("\n") or data.translate(None, _PLAIN_BYTES):
         return None
     header, names = text[:text.index("\n")].split(","), list(columns)
@@ -313,7 +327,8 @@ def _typed_read(data: bytes, text: str, columns: Mapping) -> pd.DataFrame | None
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)
             raw = pd.read_csv(io.StringIO(text), dtype={c: np.float64 if c in floats else object for c in names},
-                              keep_default_na=False, na_values={c: ["", "nan"] for c in floats}, index_col=False)
+                              keep_default_na=False, na_values={c: ["", "nan"] for c in floats}, index_col=False,
+                              **_FLOAT_PARSER)
     except (ValueError, TypeError, pd.errors.ParserError, pd.errors.ParserWarning):
         return None
     if list(raw.columns) != names or any(raw[c].dtype != np.float64 for c in floats):
