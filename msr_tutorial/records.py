@@ -260,13 +260,19 @@ def read_table(path: str | os.PathLike, columns: Mapping, what: str = "record ta
     return table if table is not None else _checked_read(text, columns, path, what)
 
 
+def _csv(text: str, **kwargs) -> pd.DataFrame:
+    """pandas' C reader on `text`, every field as written (no NA spellings but `na_values`), a row
+    longer than the header a `ParserWarning` raised (an error, not lost data)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", pd.errors.ParserWarning)
+        return pd.read_csv(io.StringIO(text), keep_default_na=False, index_col=False, **kwargs)
+
+
 def _checked_read(text: str, columns: Mapping, path: Path, what: str) -> pd.DataFrame:
     """The table in `text` with every field parsed from its text by `_parse`; a ValueError naming
     `path`, the row and the column at the first thing wrong."""
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", pd.errors.ParserWarning)  # a long row: an error, not lost data
-            raw = pd.read_csv(io.StringIO(text), dtype=object, keep_default_na=False, na_values=[], index_col=False)
+        raw = _csv(text, dtype=object, na_values=[])
     except pd.errors.ParserWarning:
         raise ValueError(f"{path} is not a well-formed {what}: its rows have more fields than its header") from None
     except (pd.errors.ParserError, ValueError) as e:
@@ -323,15 +329,10 @@ def _typed_read(data: bytes, text: str, columns: Mapping) -> pd.DataFrame | None
     if header != names or text.count(",") != (len(names) - 1) * text.count("\n"):
         return None
     floats = [c for c, typ in columns.items() if typ is float]
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", pd.errors.ParserWarning)
-            raw = pd.read_csv(io.StringIO(text), dtype={c: np.float64 if c in floats else object for c in names},
-                              keep_default_na=False, na_values={c: ["", "nan"] for c in floats}, index_col=False,
-                              **_FLOAT_PARSER)
+    try:  # the header is `columns`, and a float column that is not all floats raises: both as asked
+        raw = _csv(text, dtype={c: np.float64 if c in floats else object for c in names},
+                   na_values={c: ["", "nan"] for c in floats}, **_FLOAT_PARSER)
     except (ValueError, TypeError, pd.errors.ParserError, pd.errors.ParserWarning):
-        return None
-    if list(raw.columns) != names or any(raw[c].dtype != np.float64 for c in floats):
         return None
     out = {}
     for c, typ in columns.items():
