@@ -70,9 +70,11 @@ def test_thread_count_does_not_change_the_table(table):
     assert_tables_equal(two, table)
 
 
-@pytest.mark.slow
 def test_dueling_agent_depends_on_its_seed_not_on_its_batch():
-    config = dict(algo="dueling", **{**QUICK, "episodes": 80})
+    """QUICK's 30 episodes (1,005 steps, ~900 updates) are enough: with the dueling head's V computed
+    by a width-1 matmul of its own (the bug this test was written for), the tables differ here
+    (their td_loss from the first update on), as they do after 80 episodes."""
+    config = dict(algo="dueling", **QUICK)
     batch = train(Config(seeds=(0, 1, 2, 3), **config), progress=False)
     alone = train(Config(seeds=(3,), **config), progress=False)
     assert_tables_equal(alone, select(batch, agent="dueling_s3"))
