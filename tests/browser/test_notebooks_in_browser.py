@@ -208,15 +208,18 @@ def wait_for(predicate, what: str, timeout: float = 20.0, every: float = 0.5):
 
 
 SEQUENCE_TITLES = ("import gc, matplotlib.figure as mf; print(*sorted({ax.get_title() for f in gc.get_objects() "
-                   "if isinstance(f, mf.Figure) for ax in f.axes if 'transitions modified' in ax.get_title()}), "
+                   "if issubclass(type(f), mf.Figure) for ax in f.axes if 'transitions modified' in ax.get_title()}), "
                    "sep=chr(10))")
 """The titles of the reward-sequence plots in the kernel: a plot's title is drawn into its picture,
-which the page cannot read, so the test asks the figure the picture was drawn from."""
+which the page cannot read, so the test asks the figure the picture was drawn from. (`type`, not
+`isinstance`: isinstance reads `__class__` of every object in the kernel, and torch's deprecated
+`torch.distributed.reduce_op` answers that with a FutureWarning on stderr.)"""
 
 
 def run_new_cell(page, code: str) -> str:
     """Add a cell at the end (as a student would: select the last cell, B), run `code` in it, and
-    return what it printed."""
+    return what it printed (stdout and stderr, every output of the cell once it has run: on a loaded
+    machine a stream can arrive in parts, stderr's before stdout's)."""
     last = page.locator(".jp-Notebook .jp-Cell").last
     last.scroll_into_view_if_needed()
     last.locator(".jp-InputPrompt").click()
@@ -226,9 +229,9 @@ def run_new_cell(page, code: str) -> str:
     page.keyboard.insert_text(code)
     page.keyboard.press("Shift+Enter")
     cell = page.locator(".jp-Notebook .jp-CodeCell").filter(has_text=code[:30]).last
-    output = cell.locator(".jp-OutputArea-output")
-    output.first.wait_for(timeout=30_000)
-    return output.first.inner_text()
+    prompt = cell.locator(".jp-InputPrompt")
+    wait_for(lambda: re.fullmatch(r"\[\d+\]:", prompt.inner_text().strip()), "the new cell to run", timeout=60)
+    return "\n".join(cell.locator(".jp-OutputArea-output").all_inner_texts())
 
 
 def test_02_sliders_redraw_the_plots(page, lab):
