@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import cli
 
 from msr_tutorial import Config, cluster, kernels, train
 from msr_tutorial.runs import resumed_kernels
@@ -109,40 +110,56 @@ def test_which_kernels_give_the_same_tables():
     assert kernels.same_results(None, None) and not kernels.same_results(None, a)
 
 
+STUDY = ["study", "maze", "--parts", "eta_sweep", "--episodes", "3", "--eval-episodes", "1", "--no-progress"]
+"""A chunk of the maze study's part on the command line (add --seeds and --out)."""
+
+
 def _chunks(*runs):
-    """Make chunks of the maze study's part side by side: each run is (root, seeds, env)."""
-    args = [sys.executable, "-m", "msr_tutorial", "study", "maze", "--parts", "eta_sweep", "--episodes", "3",
-            "--eval-episodes", "1", "--no-progress"]
-    started = [subprocess.Popen([*args, "--seeds", seeds, "--out", str(root)], env=_env(**env),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    """Make chunks of the maze study's part side by side, each in a process of its own (a kernel
+    setting holds for a whole process): each run is (root, seeds, env)."""
+    started = [subprocess.Popen([sys.executable, "-m", "msr_tutorial", *STUDY, "--seeds", seeds, "--out", str(root)],
+                                env=_env(**env), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                for root, seeds, env in runs]
     for run in started:
         _, err = run.communicate(timeout=300)
         assert run.returncode == 0, err[-2000:]
 
 
-def _merge(out, *roots, **env):
-    return _cli("study", "maze", "--parts", "eta_sweep", "--seeds", "0-1", "--episodes", "3", "--eval-episodes",
-                "1", "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots), **env)
+def _merge_args(out, *roots):
+    return ["study", "maze", "--parts", "eta_sweep", "--seeds", "0-1", "--episodes", "3", "--eval-episodes", "1",
+            "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots)]
+
+
+ONE_PROCESS = """import json, sys
+from msr_tutorial.__main__ import main
+for args in json.loads(sys.argv[1]):
+    assert main(args) == 0, args
+"""
+"""Run `python -m msr_tutorial` once for each argument list of argv[1] (JSON), in one process."""
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not X86_MKL, reason="forces ATen's capabilities of x86-64")
-def test_chunks_made_with_other_kernels_are_not_merged(tmp_path):
+def test_chunks_made_with_other_kernels_are_not_merged(tmp_path, capsys):
     """A chunk made with ATen's default kernels beside one made with this CPU's: one line, nothing
-    merged. Both made under the compatible setting: merged, the part run whole under it."""
-    compatible = {"MSR_KERNELS": "compatible"}
+    merged (the merge compares the chunks' kernels with each other, so it runs in this process).
+    Two chunks made under the compatible setting: merged, the part run whole under it (the three
+    runs and the merge in one process under that setting)."""
     _chunks((tmp_path / "a", "0", {}), (tmp_path / "b", "1", {"ATEN_CPU_CAPABILITY": "default"}))
-    done = _merge(tmp_path / "merged", tmp_path / "a", tmp_path / "b")
-    assert done.returncode == 2 and "was computed with other kernels" in done.stderr, done.stderr[-2000:]
-    assert "MSR_KERNELS=compatible" in done.stderr and "Traceback" not in done.stderr
+    code, _, err = cli(_merge_args(tmp_path / "merged", tmp_path / "a", tmp_path / "b"), capsys)
+    assert code == 2 and "was computed with other kernels" in err, err[-2000:]
+    assert "MSR_KERNELS=compatible" in err and "Traceback" not in err
     assert not (tmp_path / "merged" / "eta_sweep" / "config.json").exists()
 
-    _chunks((tmp_path / "ca", "0", compatible), (tmp_path / "cb", "1", compatible),
-            (tmp_path / "whole", "0-1", compatible))
-    done = _merge(tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb", **compatible)
+    runs = [[*STUDY, "--seeds", seeds, "--out", str(tmp_path / root)] for root, seeds in
+            (("ca", "0"), ("cb", "1"), ("whole", "0-1"))]
+    runs.append(_merge_args(tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb"))
+    done = subprocess.run([sys.executable, "-c", ONE_PROCESS, json.dumps(runs)], env=_env(MSR_KERNELS="compatible"),
+                          capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     merged, whole = tmp_path / "cmerged" / "eta_sweep", tmp_path / "whole" / "eta_sweep"
     for name in ("records.csv.gz", "greedy_eval.csv.gz"):
         assert gzip.decompress((merged / name).read_bytes()) == gzip.decompress((whole / name).read_bytes())
-    assert json.loads((merged / "config.json").read_text())["kernels"][0]["setting"] == "compatible"
+    for run in ("ca", "cb", "whole", "cmerged"):
+        setting = json.loads((tmp_path / run / "eta_sweep" / "config.json").read_text())["kernels"][0]["setting"]
+        assert setting == "compatible", (run, setting)
