@@ -8,11 +8,14 @@ report; report()`. The checks:
 - every package of environment.txt is installed at its pinned version (and an extra's packages,
   e.g. gymnasium[box2d]'s, are installed);
 - the Jupyter kernel `msr-tutorial` is registered and runs this Python;
-- the files under data/ that the notebooks read are there and read back whole (recordings with the
-  .rrd footer, models through `load_model`, tables complete and with their columns, run configs):
-  a git-lfs pointer, an empty or a truncated file fails with its name; and every file is the one
-  data/MANIFEST.sha256 lists (a whole file with one number edited reads back fine, its SHA-256 does
-  not): a changed file, a file the manifest lacks and an entry whose file is missing fail;
+- the files under data/ that the notebooks read are there and each is the one data/MANIFEST.sha256
+  lists (its SHA-256: a whole file with one number edited would read back fine): a changed file, a
+  file the manifest lacks and an entry whose file is missing fail. A file that is not the listed one
+  (or every file, without the manifest) is also read back, to say what is wrong with it (recordings
+  with the .rrd footer, models through `load_model`, tables complete and with their columns, run
+  configs): a git-lfs pointer, an empty or a truncated file fails with its name. The listed bytes
+  themselves read back whole (tests/test_doctor.py reads every committed file), so they are not
+  read again;
 - rerun's notebook viewer has its assets (widget.js, the viewer's wasm) on this machine, and
   RERUN_NOTEBOOK_ASSET does not send the browser to the internet for them;
 - ipywidgets' and anywidget's JupyterLab extensions (the widgets' front end) are installed;
@@ -318,9 +321,10 @@ def _manifest(root: Path):
 
 
 def check_data(root: Path = ROOT) -> list[Check]:
-    """One line per folder of `DATA_FILES`: its named files are there, every file in it reads back
-    whole and is the one data/MANIFEST.sha256 lists, and every file listed there under it is there
-    (files whose name begins with a dot, temporary ones, are left out)."""
+    """One line per folder of `DATA_FILES`: its named files are there, every file in it is the one
+    data/MANIFEST.sha256 lists (one that is not, or every file without the manifest, must also read
+    back whole: `_check_file`, whose error is the more telling line), and every file listed there
+    under it is there (files whose name begins with a dot, temporary ones, are left out)."""
     notebooks = _notebooks(root)
     try:
         readers = _readers()
@@ -347,6 +351,9 @@ def check_data(root: Path = ROOT) -> list[Check]:
                 where = f" (listed in {data / manifest.NAME})" if path in listed else ""
                 problems.append((path, f"{path} is missing{where}", "changed"))
         for path in files:
+            rel = path.relative_to(data).as_posix()
+            if entries is not None and rel in entries and manifest.digest(path) == entries[rel]:
+                continue  # the very bytes listed, which read back whole when they were made (tests/test_doctor.py)
             try:
                 _check_file(path, readers)
             except Exception as e:  # our readers' one-line errors (and anything else a damaged file raises)
@@ -354,7 +361,6 @@ def check_data(root: Path = ROOT) -> list[Check]:
                            else f"{path} cannot be read ({type(e).__name__}: {e})")
                 problems.append((path, message, "lfs" if "git-lfs pointer" in message else "changed"))
                 continue
-            rel = path.relative_to(data).as_posix()
             if entries is None:
                 continue
             if rel not in entries:

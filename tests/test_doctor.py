@@ -114,6 +114,21 @@ def _lfs(path):
 DAMAGE = {"truncate": _truncate, "lfs": _lfs, "delete": lambda p: p.unlink(), "empty": lambda p: p.write_bytes(b"")}
 
 
+@pytest.mark.slow  # about 6 s: every model loaded, every table unpacked
+def test_every_committed_data_file_reads_back_whole():
+    """What doctor's data check relies on when a file's SHA-256 is the listed one: the committed bytes
+    read back whole with today's readers (`doctor._check_file`: recordings, models, tables, configs
+    and the digests they hold)."""
+    readers, seen = doctor._readers(), 0
+    for folder in doctor.DATA_FILES:
+        base = ROOT / "data" / folder
+        for path in sorted(p for p in base.rglob("*") if p.is_file() and not any(
+                part.startswith(".") for part in p.relative_to(base).parts)):
+            doctor._check_file(path, readers)
+            seen += 1
+    assert seen > 600  # the 676 models among them
+
+
 @pytest.mark.parametrize("folder, name, damage, message", [
     ("recordings", "lunar_dqn_msr.rrd", "truncate", "is incomplete (no .rrd footer"),
     ("recordings", "maze_dqn_msr.rrd", "delete", "is missing"),
