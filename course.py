@@ -269,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             return subprocess.call([str(py), str(ROOT / "tests" / "run.py"), *rest], cwd=ROOT, env=env)
         tier = "not slow and not browser and not ray and not notebook"
         return subprocess.call([str(py), "-m", "pytest", "-n", os.environ.get("TEST_JOBS", "auto"), "--dist",
-                                "loadgroup", "-m", tier, "tests", *rest], cwd=ROOT,
+                                "loadgroup", "-p", "no:nbval", "-m", tier, "tests", *rest], cwd=ROOT,
                                env={**env, "MSR_QUICK": "1"})
     except CourseError as e:
         print(f"course.py: {e}", file=sys.stderr)

@@ -29,9 +29,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-import nbformat
 import pandas as pd
-from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -61,6 +59,9 @@ def first_line(source: str) -> str:
 
 def time_notebook(path: Path, over: float) -> list[dict]:
     """Run a copy of the notebook at `path` in full mode; its rows (cells over `over` s, the total)."""
+    import nbformat  # here, not above: the tests read COLUMNS, and nbformat takes ~2.5 s to import
+    from nbclient import NotebookClient
+
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=3600, kernel_name=KERNEL, record_timing=True,
                             resources={"metadata": {"path": str(path.parent)}})

@@ -30,7 +30,9 @@ def main(argv: list[str]) -> int:
     env = {**os.environ, "MSR_QUICK": "1", "RERUN_NOTEBOOK_ASSET": "serve-local"}
     jobs = os.environ.get("TEST_JOBS", "auto")
     notebooks_cmd = [sys.executable, "-m", "pytest", "--nbval-lax", "--nbval-kernel-name", KERNEL, "notebooks"]
-    units_cmd = [sys.executable, "-m", "pytest", "-n", jobs, "--dist", "loadgroup", "tests", *argv]
+    # the unit tests run no notebook: without nbval's plugin their processes do not import nbformat
+    # (~2.5 CPU-s each, most of it jsonschema's optional rfc3987_syntax building its grammar)
+    units_cmd = [sys.executable, "-m", "pytest", "-n", jobs, "--dist", "loadgroup", "-p", "no:nbval", "tests", *argv]
     with tempfile.TemporaryFile("w+", encoding="utf-8") as log:
         # at a lower priority: the unit tests are the longer path, the notebooks fill the cores' idle time
         nice = {"preexec_fn": lambda: os.nice(10)} if hasattr(os, "nice") else {}

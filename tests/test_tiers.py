@@ -14,20 +14,19 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.slow  # two workers start: 10-15 s here
 def test_a_group_runs_on_one_worker(tmp_path):
     shutil.copy(ROOT / "conftest.py", tmp_path / "conftest.py")  # the suite's own grouping rules
     (tmp_path / "tests" / "browser").mkdir(parents=True)
     quick = "import time\n\n" + "".join(f"def test_{k}():\n    time.sleep(0.2)\n\n\n" for k in range(6))
     (tmp_path / "tests" / "browser" / "test_in_a_browser.py").write_text(quick)
     (tmp_path / "tests" / "test_other.py").write_text(quick)
+    # without the plugins these tests do not use (nbval's import alone is ~2.5 CPU-s in each of 3 processes)
     run = subprocess.run([sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-v", "-p",
-                          "no:cacheprovider", "tests"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+                          "no:cacheprovider", "-p", "no:nbval", "-p", "no:hypothesispytest", "tests"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout[-2000:]
     ran = re.findall(r"\[(gw\d)\] .*PASSED (tests/\S+)", run.stdout)
     browser = {worker for worker, test in ran if "/browser/" in test}
