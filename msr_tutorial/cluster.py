@@ -131,13 +131,6 @@ STARTUP_TRIES = 3
 2-core machine one try can run out)."""
 
 
-LOCAL_CONFIG = {"prestart_worker_first_driver": False}
-"""Ray's settings for a local instance: no Python workers started ahead for the driver. Ray starts one
-per CPU without a runtime environment, and a chunk runs in the study's (the package as a py_module):
-those workers would import Ray and idle (about 2 CPU-s each, 4 of the 2-core machine's ~120 in the
-interrupted study's test, tests/test_cluster.py)."""
-
-
 @contextlib.contextmanager
 def _this_machine_only():
     """Ray's single-machine mode while a local instance starts: the node's address is 127.0.0.1, and
@@ -166,7 +159,7 @@ def _init_ray(ray, address, runtime_env) -> None:
             with _this_machine_only() if address is None else contextlib.nullcontext():
                 ray.init(address=address, num_cpus=None if address else os.cpu_count(), include_dashboard=False,
                          log_to_driver=False, logging_level="ERROR", configure_logging=False,
-                         runtime_env=runtime_env, **({} if address else {"_system_config": LOCAL_CONFIG}))
+                         runtime_env=runtime_env)
             return
         except ConnectionError as e:
             raise ValueError(f"--address {address}: {e}; start a cluster with `ray start --head`, or leave "
