@@ -365,7 +365,7 @@ def check_data(root: Path = ROOT) -> list[Check]:
                 continue
             if rel not in entries:
                 problems.append((path, f"{path} is not in {data / manifest.NAME}", "unlisted"))
-            elif manifest.digest(path) != entries[rel]:
+            else:  # listed, and its SHA-256 was not the listed one (above)
                 problems.append((path, f"{path} is not the file {data / manifest.NAME} lists (its SHA-256 differs: "
                                        f"edited or damaged since it was made)", "changed"))
         if not problems:

@@ -126,16 +126,7 @@ def _chunks(*runs):
 
 
 def _merge_args(out, *roots):
-    return ["study", "maze", "--parts", "eta_sweep", "--seeds", "0-1", "--episodes", "3", "--eval-episodes", "1",
-            "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots)]
-
-
-ONE_PROCESS = """import json, sys
-from msr_tutorial.__main__ import main
-for args in json.loads(sys.argv[1]):
-    assert main(args) == 0, args
-"""
-"""Run `python -m msr_tutorial` once for each argument list of argv[1] (JSON), in one process."""
+    return [*STUDY, "--seeds", "0-1", "--out", str(out), "--merge-chunks", ",".join(str(r) for r in roots)]
 
 
 @pytest.mark.slow
@@ -154,9 +145,8 @@ def test_chunks_made_with_other_kernels_are_not_merged(tmp_path, capsys):
     runs = [[*STUDY, "--seeds", seeds, "--out", str(tmp_path / root)] for root, seeds in
             (("ca", "0"), ("cb", "1"), ("whole", "0-1"))]
     runs.append(_merge_args(tmp_path / "cmerged", tmp_path / "ca", tmp_path / "cb"))
-    done = subprocess.run([sys.executable, "-c", ONE_PROCESS, json.dumps(runs)], env=_env(MSR_KERNELS="compatible"),
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
+    _python(f"from msr_tutorial.__main__ import main\nfor args in {runs!r}:\n    assert main(args) == 0, args",
+            MSR_KERNELS="compatible")
     merged, whole = tmp_path / "cmerged" / "eta_sweep", tmp_path / "whole" / "eta_sweep"
     for name in ("records.csv.gz", "greedy_eval.csv.gz"):
         assert gzip.decompress((merged / name).read_bytes()) == gzip.decompress((whole / name).read_bytes())
