@@ -18,7 +18,6 @@ Usage: python docs/build.py [--out site] [--jobs auto]
 from __future__ import annotations
 
 import argparse
-import gzip
 import importlib.metadata
 import importlib.util
 import json
@@ -149,8 +148,9 @@ def copy_mathjax(static: Path) -> Path:
 def copy_viewer(static: Path) -> Path:
     """rerun's web viewer (rerun_notebook's static files: its version is the .rrd files'), with
     the notebooks' file viewer (`record.FILE_VIEWER_ESM`) importing it from beside itself. The
-    67 MB wasm goes in gzipped (17 MB; `_static/msr_viewer.js` unpacks it in the page)."""
-    from msr_tutorial.record import FILE_VIEWER_ESM
+    67 MB wasm goes in gzipped (17 MB, `record.viewer_wasm_gz`: made once per environment;
+    `_static/msr_viewer.js` unpacks it in the page)."""
+    from msr_tutorial.record import FILE_VIEWER_ESM, viewer_wasm_gz
 
     spec = importlib.util.find_spec("rerun_notebook")  # not imported: that would start its asset server
     if spec is None or spec.origin is None:
@@ -160,9 +160,7 @@ def copy_viewer(static: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     for name in ("widget.js", "widget.css"):
         shutil.copy2(src / name, out / name)
-    with open(src / "re_viewer_bg.wasm", "rb") as f, gzip.GzipFile(out / "re_viewer_bg.wasm.gz", "wb",
-                                                                 compresslevel=6, mtime=0) as g:
-        shutil.copyfileobj(f, g, 1 << 20)
+    (out / "re_viewer_bg.wasm.gz").write_bytes(viewer_wasm_gz((src / "re_viewer_bg.wasm").read_bytes()))
     (out / "file_viewer.js").write_text(FILE_VIEWER_ESM % json.dumps("./widget.js"), encoding="utf-8")
     return out
 

@@ -26,9 +26,14 @@ from __future__ import annotations
 import contextlib
 import errno
 import functools
+import gzip
+import hashlib
 import io
 import os
 import shutil
+import struct
+import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +50,8 @@ from .scenes import (
 )
 
 __all__ = ["Recorder", "log_training", "log_static", "log_rollout", "make_blueprint", "record_model",
-           "check_recording_path", "check_recording_file", "read_recording", "rollouts_from_recording", "show"]
+           "check_recording_path", "check_recording_file", "read_recording", "rollouts_from_recording", "show",
+           "viewer_wasm_gz"]
 
 RAW, MSR_COLOR, MARK = [31, 119, 180], [255, 127, 14], [214, 39, 40]
 SCALARS = {  # entity under agents/<agent>/ → record table column (or derived)
@@ -568,6 +574,59 @@ def start_frame(path: str | os.PathLike) -> int:
     return min(frames, default=0)
 
 
+WASM_CACHE = Path(sys.prefix) / "share" / "msr-tutorial"
+"""Where `viewer_wasm_gz` keeps the viewer's gzipped wasm: in the Python environment (the course's
+.venv), so that it goes with the rerun_notebook it was made from."""
+
+_gzip_compress = gzip.compress  # the real one, also while `_wasm_gz_from_cache` stands in for it
+
+
+def viewer_wasm_gz(wasm: bytes) -> bytes:
+    """`wasm`, rerun's web viewer (rerun_notebook's re_viewer_bg.wasm, 64 MB), gzip-compressed (level
+    6, no time stamp), as the notebooks' asset server (`show`) and the course's site serve it.
+    Compressing takes ~3 CPU-s, so the result is kept in `WASM_CACHE` under the wasm's SHA-256 and
+    made once per environment; a kept file is used only when its gzip trailer (CRC-32 and length) is
+    this wasm's, and one that cannot be kept (a read-only environment) is made again next time.
+    Files kept for another wasm (an earlier rerun_notebook) are removed."""
+    path = WASM_CACHE / f"re_viewer_bg.{hashlib.sha256(wasm).hexdigest()[:16]}.wasm.gz"
+    trailer = struct.pack("<II", zlib.crc32(wasm), len(wasm) & 0xFFFFFFFF)
+    try:
+        kept = path.read_bytes()
+        if kept[:2] == b"\x1f\x8b" and kept[-8:] == trailer:
+            return kept
+    except OSError:
+        pass
+    data = _gzip_compress(wasm, compresslevel=6, mtime=0)
+    with contextlib.suppress(OSError):
+        from .records import atomic_write_bytes
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, data)
+        for old in path.parent.glob("re_viewer_bg.*.wasm.gz"):
+            if old != path:
+                old.unlink(missing_ok=True)
+    return data
+
+
+@contextlib.contextmanager
+def _wasm_gz_from_cache():
+    """While rerun_notebook is first imported in a process: its local asset server
+    (RERUN_NOTEBOOK_ASSET=serve-local) loads the viewer's wasm and gzips it at level 9 with
+    `gzip.compress`, 5 CPU-s in every kernel that shows a recording. Here the wasm's compression is
+    `viewer_wasm_gz`'s kept bytes (the same wasm, gzipped; the browser unpacks either alike); any
+    other data is compressed as asked."""
+    def compress(data, compresslevel=9, *, mtime=None):
+        if len(data) > 1 << 24 and bytes(data[:4]) == b"\0asm":
+            return viewer_wasm_gz(bytes(data))
+        return _gzip_compress(data, compresslevel, mtime=mtime)
+
+    before, gzip.compress = gzip.compress, compress
+    try:
+        yield
+    finally:
+        gzip.compress = before
+
+
 @functools.cache
 def _file_viewer_class():
     """`rerun_notebook.Viewer` with the recording's bytes in its state (see `show`), or None when
@@ -601,7 +660,8 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
       when its viewer says it is ready (`FILE_VIEWER_ESM`), with no round trip to the kernel.
     Re-logging the file through a recording stream (`log_file_from_path`) instead adds a second,
     empty recording and loses the file's blueprint in most loads. The asset server's
-    announcement on first import is swallowed, so the cell shows only the viewer. The viewer's
+    announcement on first import is swallowed, so the cell shows only the viewer, and the wasm it
+    serves is compressed once per environment, not in every kernel (`viewer_wasm_gz`). The viewer's
     data is not saved in the .ipynb (`make strip-notebooks`); pair it with a static picture.
     """
     from IPython.display import display
@@ -611,8 +671,8 @@ def show(path: str | os.PathLike, width: int | str = "auto", height: int = 620):
         raise FileNotFoundError(f"no recording at {path}: see README, 'How data/ was made'")
     data = check_recording_file(path, complete=True).read_bytes()
     import_rerun()  # sets RERUN_NOTEBOOK_ASSET=serve-local unless set
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        import rerun_notebook  # its first import starts the asset server and announces it
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()), _wasm_gz_from_cache():
+        import rerun_notebook  # its first import starts the asset server (the wasm from `viewer_wasm_gz`), announced
 
         FileViewer = _file_viewer_class()
     size = {"width": width, "height": height, "_width": width, "_height": height, "_url": None}

@@ -216,6 +216,42 @@ def test_show_puts_the_file_in_the_viewers_first_state_and_prints_nothing(run, m
     assert capsys.readouterr().out == ""
 
 
+def test_the_viewers_wasm_is_gzipped_once_per_environment(tmp_path, monkeypatch):
+    """`viewer_wasm_gz` compresses a wasm once and keeps it; a damaged kept file is made again, one for
+    another wasm replaces it, an environment where nothing can be kept still gets the bytes. While
+    `show` first imports rerun_notebook (`_wasm_gz_from_cache`), the asset server's gzip of the wasm is
+    the kept file, any other data is compressed as asked, and gzip is itself again after it."""
+    import gzip
+
+    from msr_tutorial import record
+
+    calls = []
+    real = record._gzip_compress
+    monkeypatch.setattr(record, "_gzip_compress",
+                        lambda data, *a, **kw: calls.append(len(data)) or real(data, *a, **kw))
+    monkeypatch.setattr(record, "WASM_CACHE", tmp_path / "cache")
+    wasm = b"\0asm" + bytes(range(256)) * (1 << 16) + b"end"  # 16 MB and a little, like a wasm module
+    gz = record.viewer_wasm_gz(wasm)
+    assert gzip.decompress(gz) == wasm and len(calls) == 1
+    (kept,) = (tmp_path / "cache").iterdir()
+    assert kept.read_bytes() == gz
+    assert record.viewer_wasm_gz(wasm) == gz and len(calls) == 1  # the kept file, not compressed again
+    kept.write_bytes(gz[:-100])  # cut short (a full disk before atomic writes, an editor)
+    assert gzip.decompress(record.viewer_wasm_gz(wasm)) == wasm and len(calls) == 2
+    other = wasm[:-3] + b"new"  # another rerun_notebook's wasm
+    assert gzip.decompress(record.viewer_wasm_gz(other)) == other and len(calls) == 3
+    assert [p.name for p in (tmp_path / "cache").iterdir()] != [kept.name] and not kept.exists()  # replaced
+
+    with record._wasm_gz_from_cache():
+        assert gzip.compress(other) == record.viewer_wasm_gz(other) and len(calls) == 3
+        assert gzip.decompress(gzip.compress(b"\0asm small")) == b"\0asm small" and len(calls) == 4
+    assert gzip.compress is real
+
+    (tmp_path / "file").write_text("")
+    monkeypatch.setattr(record, "WASM_CACHE", tmp_path / "file" / "cache")  # cannot be made
+    assert gzip.decompress(record.viewer_wasm_gz(wasm)) == wasm and len(calls) == 5
+
+
 def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
     with pytest.raises(ValueError, match="must end in .rrd"):
         Recorder(tmp_path / "x.txt")

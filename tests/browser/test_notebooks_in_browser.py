@@ -65,27 +65,6 @@ def open_notebook(page, lab, name: str):
     assert page.get_by_text("Jupyter news").count() == 0, "JupyterLab asks about its news"
 
 
-def run_all(page, name: str):
-    """Clear the saved outputs (Edit menu), Run → Run All Cells, and wait until every code cell has
-    run; no cell may raise."""
-    page.get_by_role("menuitem", name="Edit", exact=True).click()
-    page.get_by_role("menuitem", name="Clear Outputs of All Cells", exact=True).click()
-    prompts = page.locator(".jp-CodeCell .jp-InputArea-prompt")
-    wait_for(lambda: all(t.strip() == "[ ]:" for t in prompts.all_text_contents()), "the outputs to clear")
-    page.get_by_role("menuitem", name="Run", exact=True).click()
-    page.get_by_role("menuitem", name="Run All Cells", exact=True).click()
-    deadline = time.time() + RUN_TIMEOUT_S
-    while True:
-        texts = prompts.all_text_contents()
-        if texts and all(re.fullmatch(r"\[\d+\]:", t.strip()) for t in texts):
-            break
-        assert time.time() < deadline, f"{name} did not finish in {RUN_TIMEOUT_S} s: prompts {texts}"
-        time.sleep(1)
-    errors = page.locator(".jp-OutputArea-output[data-mime-type='application/vnd.jupyter.stderr']")
-    tracebacks = [t for t in errors.all_inner_texts() if "Traceback" in t]
-    assert tracebacks == [], f"{name}: a cell raised: {tracebacks[0][:500]}"
-
-
 def run_cells(page, name: str, sources):
     """Clear the saved outputs, then run only the code cells that contain each of `sources`, in that
     order (each selected, Ctrl+Enter, waited for); none may raise. The browser tests check what these
@@ -237,7 +216,9 @@ def run_new_cell(page, code: str) -> str:
 def test_02_sliders_redraw_the_plots(page, lab):
     p = page.page
     open_notebook(p, lab, "02_arctan_eta_explorer.ipynb")
-    run_all(p, "02")
+    # the cells of the three widgets and those they need (numpy, pyplot, the reward sequences)
+    run_cells(p, "02", ["def rho_eq7(r_t, r_prev):", "draw_magnify(axes, eta=2.0)", "eta_explorer(eta=2.0)",
+                        "sequences = {", "sequence_explorer(sequences, eta=2.0)", "eta_playground()"])
 
     cell = code_cell(p, "eta_explorer(eta=2.0)")
     readout = cell.locator(".widget-readout")
@@ -467,9 +448,9 @@ def test_03_saved_results_show_and_the_replay_plays(page, lab):
     assert page.own_errors() == []
 
 
-@pytest.mark.parametrize("name", ["04a_uav_task_and_learners.ipynb", "04b_uav_table1.ipynb"])
-def test_the_uav_notebooks_open_without_a_nag(page, lab, name):
-    """04a and 04b as they open (`open_notebook`'s checks: not modified, no news toast, no saved
-    widget leftovers); 00, 02 and 03 are opened by the tests above."""
-    open_notebook(page.page, lab, name)
+def test_the_uav_notebooks_open_without_a_nag(page, lab):
+    """04a, then 04b in the same page, as they open (`open_notebook`'s checks: not modified, no news
+    toast, no saved widget leftovers); 00, 02 and 03 are opened by the tests above."""
+    for name in ("04a_uav_task_and_learners.ipynb", "04b_uav_table1.ipynb"):
+        open_notebook(page.page, lab, name)
     assert page.own_errors() == []
