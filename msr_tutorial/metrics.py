@@ -10,7 +10,8 @@
 `*_by_group` functions apply them to every agent of a record table (`groupby("agent")`) and
 return one value per seed: a Series indexed by (setting, seed), so `ec["DQN"]` is a Series
 indexed by seed and two settings pair up by seed on their own. CIs are percentile bootstraps
-from `scipy.stats.bootstrap`.
+from `scipy.stats.bootstrap`; the plots' bands over thousands of episodes (`bootstrap_band`) take
+the same resamples and compute their means as one matrix product.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import pandas as pd
 from . import checks
 from .records import labels
 
-__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "paired_ci",
+__all__ = ["hit_rate", "convergence_episode", "average_reward", "summarize", "iqm", "bootstrap_ci", "bootstrap_band",
+           "paired_ci",
            "convergence_by_group", "convergence_steps_by_group", "prob_improves", "average_reward_by_group",
            "sign_flip_p", "holm", "paired_values", "paired_comparison", "censored_comparison", "greedy_convergence"]
 
@@ -72,6 +74,11 @@ def _floats(values) -> np.ndarray:
     return pd.to_numeric(v.astype(object)).to_numpy(np.float64, na_value=np.nan)
 
 
+def _batch(size: int) -> int:
+    """Resamples drawn at a time for data of `size` values (bounds memory: batch × size values)."""
+    return max(1, int(4e6 // max(1, size)))
+
+
 def _percentile_ci(data: tuple, statistic, n_boot: int, level: float, seed: int, paired: bool = False):
     """(low, high) of a percentile bootstrap of `statistic` over the last axis of `data`'s arrays."""
     n_boot = checks.count(n_boot, "n_boot")
@@ -84,7 +91,7 @@ def _percentile_ci(data: tuple, statistic, n_boot: int, level: float, seed: int,
     if n == 1:  # every resample is the sample itself
         value = statistic(*data, axis=-1)
         return (float(value),) * 2 if np.ndim(value) == 0 else (value, value)
-    batch = max(1, int(4e6 // max(1, data[0].size)))  # bounds memory: batch × data size values at a time
+    batch = _batch(data[0].size)
     stats = _stats()
     with warnings.catch_warnings():  # NaN data gives a NaN CI; scipy warns of that as "degenerate"
         warnings.simplefilter("ignore", stats.DegenerateDataWarning)
@@ -103,6 +110,35 @@ def bootstrap_ci(values, n_boot: int = 10_000, level: float = 0.95, seed: int = 
     """
     v = np.asarray(values, dtype=np.float64)
     return _percentile_ci((np.moveaxis(v, 0, -1),), np.mean, n_boot, level, seed)
+
+
+def bootstrap_band(values, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):
+    """`bootstrap_ci` of each column of `values` [n_seeds, n_points] (a curve's band), computed
+    faster: the same resamples of the seeds (drawn from the same generator in the same batches as
+    `scipy.stats.bootstrap` draws them), each resample's means over all points as one matrix product
+    (how often the resample drew each seed, times the values) instead of a gathered copy per point.
+    Equal to `bootstrap_ci` up to rounding (the sums run in another order); 5,000 points of 10 seeds
+    with 2,000 resamples take ~0.1 CPU-s instead of ~1. A column with a NaN gives NaN; values with
+    an infinity, and fewer than two seeds, go to `bootstrap_ci` itself."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 2 or v.shape[0] < 2 or np.isinf(v).any():
+        return bootstrap_ci(v, n_boot, level, seed)
+    n_boot = checks.count(n_boot, "n_boot")
+    level = checks.real(level, "level", 0.0, 1.0, low_open=True, high_open=True)
+    rng = np.random.default_rng(checks.seed(seed))
+    n, batch = v.shape[0], _batch(v.size)
+    draws = np.concatenate([rng.integers(0, n, (min(batch, n_boot - k), n)) for k in range(0, n_boot, batch)])
+    counts = np.zeros((n_boot, n))
+    np.add.at(counts, (np.arange(n_boot)[:, None], draws), 1.0)
+    missing, v = np.isnan(v).any(axis=0), np.where(np.isnan(v), 0.0, v)
+    q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
+    low, high = np.empty(v.shape[1]), np.empty(v.shape[1])
+    step = _batch(n_boot)  # points at a time: bounds memory to step × n_boot means
+    for j in range(0, v.shape[1], step):
+        means = counts @ v[:, j:j + step] / n  # [n_boot, points]
+        low[j:j + step], high[j:j + step] = np.percentile(means, q, axis=0)
+    low[missing], high[missing] = np.nan, np.nan
+    return low, high
 
 
 def paired_ci(base, treated, n_boot: int = 10_000, level: float = 0.95, seed: int = 0):

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from . import checks
-from .metrics import bootstrap_ci
+from .metrics import bootstrap_band
 from .records import group_label, labels
 
 __all__ = ["group_label", "seed_matrix", "plot_curves", "plot_eval_curves", "plot_episode", "plot_reward_series",
@@ -47,7 +47,7 @@ def plot_curves(table: pd.DataFrame, column: str = "hit_rate", ax=None, smooth: 
         if smooth > 1:
             vals = pd.DataFrame(vals.T).rolling(smooth, min_periods=1).mean().to_numpy().T
         episodes = np.arange(1, vals.shape[1] + 1)
-        low, high = bootstrap_ci(vals, n_boot=n_boot, seed=seed)
+        low, high = bootstrap_band(vals, n_boot=n_boot, seed=seed)
         style = {"color": colors[label]} if label in colors else {}
         line, = ax.plot(episodes, vals.mean(axis=0), label=f"{label} ({len(vals)} seeds)", **style)
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
@@ -73,7 +73,7 @@ def plot_eval_curves(evals: pd.DataFrame, column: str = "success_rate", ax=None,
         steps, vals = wide.index.to_numpy(), wide.to_numpy(dtype=float)  # [steps, agents], NaN after an agent ended
         full = np.isfinite(vals).all(axis=1)  # the steps at which every seed was evaluated
         steps, vals = steps[full], vals[full]
-        low, high = bootstrap_ci(vals.T, n_boot=n_boot, seed=seed)
+        low, high = bootstrap_band(vals.T, n_boot=n_boot, seed=seed)
         line, = ax.plot(steps, vals.mean(axis=1), label=f"{label} ({vals.shape[1]} seeds)")
         ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     from matplotlib.ticker import FuncFormatter

@@ -10,6 +10,7 @@ from msr_tutorial.evaluate import EVALS_COLUMNS
 from msr_tutorial.metrics import (
     average_reward,
     average_reward_by_group,
+    bootstrap_band,
     bootstrap_ci,
     convergence_by_group,
     convergence_episode,
@@ -75,6 +76,24 @@ def test_summaries():
     assert np.isnan(summarize([None])["mean"])
     with pytest.raises(ValueError, match="level must be a finite number in"):
         bootstrap_ci([1.0, 2.0], level=1.0)
+
+
+def test_a_band_is_each_points_bootstrap_ci():
+    """`bootstrap_band` (the plots' bands) gives each column `bootstrap_ci`'s CI: the same resamples, so
+    equal to rounding, not to resampling noise, over sizes that draw in one batch and in several (a
+    wide curve), at another level; a NaN column is NaN, one seed or an infinity is bootstrap_ci's own."""
+    rng = np.random.default_rng(3)
+    for shape, n_boot, level in [((10, 5000), 2000, 0.95), ((2, 7), 500, 0.9), ((7, 40), 1000, 0.95)]:
+        v = rng.normal(size=shape)
+        v[1, 3] = np.nan
+        (low, high), (b_low, b_high) = bootstrap_ci(v, n_boot, level), bootstrap_band(v, n_boot, level)
+        assert np.isnan(b_low[3]) and np.isnan(b_high[3]) and np.isnan(low[3])
+        assert np.allclose(b_low, low, rtol=0, atol=1e-12, equal_nan=True), np.nanmax(np.abs(b_low - low))
+        assert np.allclose(b_high, high, rtol=0, atol=1e-12, equal_nan=True)
+        assert np.nanmax(high - low) > 0.1  # a band, not the mean
+    one, inf = rng.normal(size=(1, 9)), np.array([[1.0, np.inf], [2.0, 3.0], [0.0, 1.0]])
+    for v in (one, inf):
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(bootstrap_band(v, 300), bootstrap_ci(v, 300)))
 
 
 def test_iqm_is_the_interquartile_mean_it_always_was():
