@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli, one_line_error
 
 from msr_tutorial import cluster, study
 from msr_tutorial.checkpoints import load_model
@@ -80,9 +81,7 @@ def _ray_running() -> bool:
 
 @pytest.mark.parametrize("args, message", [
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster answers there"),
-    (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
     (["--address", "auto"], "--address auto: Could not find any running Ray instance"),
-    (["--chunk-seeds", "0"], "chunk_seeds must be"),
 ])
 def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
     if args == ["--address", "auto"]:  # `auto` finds any cluster on this machine (Ray scans the processes)
@@ -96,6 +95,19 @@ def test_bad_ray_arguments_are_one_line(tmp_path, args, message):
                "--out", str(tmp_path / "out"), env=env)
     out, err = run.communicate(timeout=120)
     assert run.returncode == 2 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "out" / "eta_sweep").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--address", "nowhere"], "--address must be auto or HOST:PORT"),
+    (["--chunk-seeds", "0"], "chunk_seeds must be"),
+])
+def test_ray_arguments_are_checked_before_ray_starts(tmp_path, capsys, args, message):
+    """Refused before Ray is imported: the command line in this process (`helpers.cli`; the two above
+    need Ray itself, in a process of their own)."""
+    code, out, err = cli(["study", "maze", "--seeds", "0", "--episodes", "2", "--engine", "ray", *args,
+                          "--out", tmp_path / "out"], capsys)
+    one_line_error(code, err, message)
     assert not (tmp_path / "out" / "eta_sweep").exists()
 
 
@@ -168,14 +180,13 @@ def test_an_interrupted_ray_study_resumes_and_a_killed_chunk_is_retried(tmp_path
     assert third.returncode == 0 and "eta_sweep: 1800 rows for 12 agents" in out, err[-2000:]
 
 
-def test_ray_options_need_the_ray_engine(tmp_path):
-    """--address is Ray's (--chunk-seeds is also local now: tests/test_jobs.py), --jobs the local engine's."""
-    run = _cli("study", "maze", "--address", "127.0.0.1:1", "--out", str(tmp_path))
-    out, err = run.communicate(timeout=60)
-    assert run.returncode == 2 and "--address goes with --engine ray" in err
-    run = _cli("study", "maze", "--engine", "ray", "--jobs", "2", "--out", str(tmp_path))
-    out, err = run.communicate(timeout=60)
-    assert run.returncode == 2 and "--jobs goes with --engine local" in err
+def test_ray_options_need_the_ray_engine(tmp_path, capsys):
+    """--address is Ray's (--chunk-seeds is also local now: tests/test_jobs.py), --jobs the local engine's
+    (the command line in this process, `helpers.cli`)."""
+    code, out, err = cli(["study", "maze", "--address", "127.0.0.1:1", "--out", tmp_path], capsys)
+    one_line_error(code, err, "--address goes with --engine ray")
+    code, out, err = cli(["study", "maze", "--engine", "ray", "--jobs", "2", "--out", tmp_path], capsys)
+    one_line_error(code, err, "--jobs goes with --engine local")
 
 
 def test_a_local_instance_that_does_not_start_in_time_is_one_line(tmp_path, monkeypatch):

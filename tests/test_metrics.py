@@ -94,7 +94,8 @@ def test_a_band_is_each_points_bootstrap_ci():
     one, inf = rng.normal(size=(1, 9)), np.array([[1.0, np.inf], [2.0, 3.0], [0.0, 1.0]])
     for v in (one, inf):
         with np.errstate(invalid="ignore"):  # scipy's bootstrap of an infinity computes inf − inf
-            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(bootstrap_band(v, 300), bootstrap_ci(v, 300)))
+            band, ci = bootstrap_band(v, 300), bootstrap_ci(v, 300)
+            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(band, ci))
 
 
 def test_iqm_is_the_interquartile_mean_it_always_was():

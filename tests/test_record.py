@@ -1,11 +1,10 @@
 """rerun recordings read back with rerun.chunk.RrdReader and checked against the truth."""
 
 import io
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from helpers import cli, one_line_error
 
 from msr_tutorial import Config, msr_reward, select
 from msr_tutorial.__main__ import main
@@ -252,7 +251,7 @@ def test_the_viewers_wasm_is_gzipped_once_per_environment(tmp_path, monkeypatch)
     assert gzip.decompress(record.viewer_wasm_gz(wasm)) == wasm and len(calls) == 5
 
 
-def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
+def test_bad_paths_and_models_give_clear_errors(run, tmp_path, capsys):
     with pytest.raises(ValueError, match="must end in .rrd"):
         Recorder(tmp_path / "x.txt")
     with pytest.raises(ValueError, match="folder is missing"):
@@ -264,15 +263,13 @@ def test_bad_paths_and_models_give_clear_errors(run, tmp_path):
         record_model(tmp_path / "junk.pt", tmp_path / "x.rrd")
     with pytest.raises(ValueError, match=r"env must be one of \('maze', .*'uav', .*'lunar', .*CartPole"):
         check_scene_env("CartPole-v1")
-    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--env", "CartPole-v1", "--episodes", "1",
-                           "--checkpoint-every", "0", "--record", str(tmp_path / "c.rrd"),
-                           "--out", str(tmp_path / "c")],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "to record rollouts" in proc.stderr and "'lunar'" in proc.stderr
+    # the command line, in this process (`helpers.cli`)
+    code, out, err = cli(["train", "--env", "CartPole-v1", "--episodes", "1", "--checkpoint-every", "0",
+                          "--record", tmp_path / "c.rrd", "--out", tmp_path / "c"], capsys)
+    one_line_error(code, err, "to record rollouts", "'lunar'")
     assert not list(tmp_path.glob("*c.rrd*")) and not (tmp_path / "c").exists()
-    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "replay", str(tmp_path / "none.rrd")],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "no recording at" in proc.stderr
+    code, out, err = cli(["replay", tmp_path / "none.rrd"], capsys)
+    one_line_error(code, err, "no recording at")
 
 
 UAV_CONFIG = Config.for_env("uav", seeds=(0,), msr=True, baseline=True, episodes=3, hidden=(8,), learning_starts=20,
