@@ -305,12 +305,11 @@ def test_a_symlink_loop_as_out_is_named(tmp_path, capsys):
     one_line_error(code, err, "symbolic link")
 
 
-def test_an_empty_seed_range_echoes_what_was_given(tmp_path):
-    """Before: "seeds must be a non-empty list ..., got ()"."""
-    proc = subprocess.run([sys.executable, "-m", "msr_tutorial", "train", "--seeds", "5-3", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "seeds '5-3': the range '5-3' is empty (5 > 3)" in proc.stderr and "'3-5'" in proc.stderr
+def test_an_empty_seed_range_echoes_what_was_given(tmp_path, capsys):
+    """Before: "seeds must be a non-empty list ..., got ()". (argparse's refusal: its usage line, then the error.)"""
+    code, _, err = cli(["train", "--seeds", "5-3", "--out", tmp_path], capsys)
+    assert code == 2 and "Traceback" not in err
+    assert "seeds '5-3': the range '5-3' is empty (5 > 3)" in err and "'3-5'" in err
 
 
 # 11. The Python API: one line each, like the command line -------------------------------------------------------
