@@ -118,7 +118,7 @@ def bootstrap_band(values, n_boot: int = 10_000, level: float = 0.95, seed: int 
     `scipy.stats.bootstrap` draws them), each resample's means over all points as one matrix product
     (how often the resample drew each seed, times the values) instead of a gathered copy per point.
     Equal to `bootstrap_ci` up to rounding (the sums run in another order); 5,000 points of 10 seeds
-    with 2,000 resamples take ~0.1 CPU-s instead of ~1. A column with a NaN gives NaN; values with
+    with 2,000 resamples took 0.4 CPU-s instead of 1.7 here. A column with a NaN gives NaN; values with
     an infinity, and fewer than two seeds, go to `bootstrap_ci` itself."""
     v = np.asarray(values, dtype=np.float64)
     if v.ndim != 2 or v.shape[0] < 2 or np.isinf(v).any():
