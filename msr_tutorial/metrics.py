@@ -130,7 +130,8 @@ def bootstrap_band(values, n_boot: int = 10_000, level: float = 0.95, seed: int 
     draws = np.concatenate([rng.integers(0, n, (min(batch, n_boot - k), n)) for k in range(0, n_boot, batch)])
     counts = np.zeros((n_boot, n))
     np.add.at(counts, (np.arange(n_boot)[:, None], draws), 1.0)
-    missing, v = np.isnan(v).any(axis=0), np.where(np.isnan(v), 0.0, v)
+    nan = np.isnan(v)
+    missing, v = nan.any(axis=0), np.where(nan, 0.0, v)
     q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
     low, high = np.empty(v.shape[1]), np.empty(v.shape[1])
     step = _batch(n_boot)  # points at a time: bounds memory to step × n_boot means
