@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .records import atomic_write_bytes
 from .rollouts import Episode
 from .scenes import (
     SCENE_ENVS,
@@ -598,8 +599,6 @@ def viewer_wasm_gz(wasm: bytes) -> bytes:
         pass
     data = _gzip_compress(wasm, compresslevel=6, mtime=0)
     with contextlib.suppress(OSError):
-        from .records import atomic_write_bytes
-
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, data)
         for old in path.parent.glob("re_viewer_bg.*.wasm.gz"):
